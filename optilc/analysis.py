@@ -1,0 +1,515 @@
+"""Convergence analysis of linear learning laws in the trial domain (ILC-NOTES section 4).
+
+With a repetitive disturbance the trial error obeys ``e_{k+1} = (I - H A) e_k``, so learning
+converges asymptotically iff ``rho(I - H A) < 1`` and monotonically in the 2-norm for every
+initial error iff ``||I - H A||_2 < 1``. With a Q-filter, ``u_{k+1} = Q (u_k + A e_k)``, the
+input obeys ``u_{k+1} = Q (I - A H) u_k + Q A e_0`` and the same tests apply to ``Q (I - A H)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from scipy.optimize import brentq, minimize_scalar
+
+from .errors import DimensionError, SpecError
+from .lifted import LiftedSystem
+
+__all__ = [
+    "Convergence",
+    "EtaRange",
+    "condition_number",
+    "convergence",
+    "deadbeat_gain",
+    "eta_range",
+    "expand_gain",
+    "fixed_point",
+]
+
+#: Number of trials over which the transient peak max_k ||M^k||_2 is searched.
+TRANSIENT_TRIALS = 200
+
+
+@dataclass(frozen=True)
+class Convergence:
+    """Convergence certificate of a linear learning iteration ``x_{k+1} = M x_k``.
+
+    Attributes
+    ----------
+    iteration_matrix : (n, n) ndarray
+        ``M = I - H A`` (error iteration), or ``Q (I - A H)`` with a Q-filter (input iteration).
+    eigenvalues : (n,) complex ndarray
+        Eigenvalues of ``M`` (exact diagonal blocks when ``M`` is block triangular).
+    spectral_radius : float
+        ``max |lambda(M)|``; ``< 1`` proves asymptotic convergence.
+    max_singular_value : float
+        ``||M||_2``; ``< 1`` proves monotone decrease of the 2-norm.
+    transient_peak : float
+        ``max_{0 <= k <= 200} ||M^k||_2``: how much the norm can grow before it decays.
+    domain : str
+        ``"error"`` (no Q-filter) or ``"input"`` (Q-filtered law).
+    """
+
+    iteration_matrix: np.ndarray
+    eigenvalues: np.ndarray
+    spectral_radius: float
+    max_singular_value: float
+    transient_peak: float
+    domain: str
+
+    @property
+    def asymptotic(self) -> bool:
+        """True when the spectral radius is below one."""
+        return bool(self.spectral_radius < 1.0)
+
+    @property
+    def monotone(self) -> bool:
+        """True when the largest singular value is below one."""
+        return bool(self.max_singular_value < 1.0)
+
+
+class EtaRange(NamedTuple):
+    """Open interval ``(low, high)`` of scalar gains ``eta`` for which the criterion holds.
+
+    Both ends are NaN when no gain works (e.g. an assumed delay shorter than the plant's).
+    """
+
+    low: float
+    high: float
+
+    @property
+    def empty(self) -> bool:
+        """True when no scalar gain satisfies the criterion."""
+        return bool(np.isnan(self.low))
+
+
+def expand_gain(A, *, rows: int, cols: int, block: tuple[int, int]) -> np.ndarray:
+    """Lifted learning matrix from a scalar, a per-sample (nu, ny) block, or a full matrix.
+
+    Parameters
+    ----------
+    A : float, (nu, ny) array_like or (N*nu, N*ny) array_like
+        Scalar ``eta`` (``A = eta I``), per-sample gain block (``A = I_N kron eta``) or the
+        lifted matrix itself.
+    rows, cols : int
+        Shape of the lifted A, ``(N*nu, N*ny)``.
+    block : (int, int)
+        ``(nu, ny)``.
+
+    Returns
+    -------
+    (rows, cols) ndarray
+    """
+    A = np.asarray(A, dtype=float)
+    nu, ny = block
+    if A.ndim == 0:
+        if rows != cols:
+            raise DimensionError(
+                f"a scalar gain needs as many inputs as outputs; H has {cols} rows and {rows} columns"
+            )
+        return float(A) * np.eye(rows)
+    if A.shape == (rows, cols):
+        return A
+    if A.shape == (nu, ny) and rows % nu == 0:
+        return np.kron(np.eye(rows // nu), A)
+    raise DimensionError(
+        f"learning gain has shape {A.shape}; expected a scalar, a per-sample block {(nu, ny)} "
+        f"or a lifted matrix {(rows, cols)}"
+    )
+
+
+def convergence(H, A, *, Q=None, block: tuple[int, int] | None = None) -> Convergence:
+    """Spectral radius, largest singular value and transient peak of a learning iteration.
+
+    Parameters
+    ----------
+    H : (N*ny, N*nu) ndarray or LiftedSystem
+        Lifted plant (for a LiftedSystem its ``H``).
+    A : float, (nu, ny) ndarray or (N*nu, N*ny) ndarray
+        Learning gain: ``eta`` (A = eta I), a per-sample block (block-diagonal A) or the full
+        lifted learning matrix.
+    Q : (N*nu, N*nu) ndarray, optional
+        Lifted Q-filter; then the input iteration ``Q (I - A H)`` is analysed.
+    block : (nu, ny), optional
+        Channel counts; taken from a LiftedSystem, else assumed SISO-compatible from A's shape.
+
+    Returns
+    -------
+    Convergence
+    """
+    if isinstance(H, LiftedSystem):
+        block = (H.nu, H.ny)
+        H = H.H
+    H = np.asarray(H, dtype=float)
+    if H.ndim != 2:
+        raise DimensionError(f"H: expected a 2-D lifted matrix, got shape {H.shape}")
+    if block is None:
+        a_shape = np.shape(A)
+        block = a_shape if len(a_shape) == 2 and a_shape[0] < H.shape[1] else (1, 1)
+    nu, ny = block
+    A_full = expand_gain(A, rows=H.shape[1], cols=H.shape[0], block=(nu, ny))
+    if Q is None:
+        M = np.eye(H.shape[0]) - H @ A_full
+        domain, size = "error", ny
+    else:
+        Q = np.asarray(Q, dtype=float)
+        if Q.shape != (H.shape[1], H.shape[1]):
+            raise DimensionError(f"Q: expected shape {(H.shape[1], H.shape[1])}, got {Q.shape}")
+        M = Q @ (np.eye(H.shape[1]) - A_full @ H)
+        domain, size = "input", nu
+    eigenvalues = block_triangular_eigenvalues(M, size)
+    return Convergence(
+        iteration_matrix=M,
+        eigenvalues=eigenvalues,
+        spectral_radius=float(np.max(np.abs(eigenvalues))),
+        max_singular_value=float(np.linalg.norm(M, 2)),
+        transient_peak=transient_peak(M),
+        domain=domain,
+    )
+
+
+def block_triangular_eigenvalues(M: np.ndarray, size: int) -> np.ndarray:
+    """Eigenvalues of M, read from its diagonal blocks when M is block lower triangular.
+
+    The lifted matrices of causal laws are block triangular Toeplitz: their eigenvalues are
+    those of the diagonal block, each N times, but a general eigensolver returns them spread
+    on a circle of radius ~ eps^(1/N) (a Jordan block). Reading the blocks keeps them exact.
+    """
+    n = M.shape[0]
+    if size >= 1 and n % size == 0:
+        block_of = np.arange(n) // size
+        if not np.any(M[block_of[:, None] < block_of[None, :]]):
+            return np.concatenate(
+                [np.linalg.eigvals(M[i : i + size, i : i + size]) for i in range(0, n, size)]
+            )
+    return np.linalg.eigvals(M)
+
+
+def transient_peak(M: np.ndarray, trials: int = TRANSIENT_TRIALS) -> float:
+    """``max_{0 <= k <= trials} ||M^k||_2`` (1 for k = 0): the worst transient growth."""
+    peak = 1.0
+    power = np.eye(M.shape[0])
+    for _ in range(trials):
+        power = power @ M
+        norm = float(np.linalg.norm(power, 2))
+        peak = max(peak, norm)
+        if norm < 1e-8 or not np.isfinite(norm):
+            break
+    return peak
+
+
+def eta_range(lifted: LiftedSystem | np.ndarray, *, criterion: str = "spectral_radius") -> EtaRange:
+    """Open interval of scalar gains ``eta`` (A = eta I) that make learning converge.
+
+    Parameters
+    ----------
+    lifted : LiftedSystem or (n, n) ndarray
+        Lifted plant for the assumed delay (square: as many inputs as outputs).
+    criterion : {"spectral_radius", "singular_value"}
+        ``rho(I - eta H) < 1`` (asymptotic) or ``||I - eta H||_2 < 1`` (monotone).
+
+    Returns
+    -------
+    EtaRange
+        ``(low, high)``; NaNs when no gain works.
+
+    Notes
+    -----
+    Asymptotic: each eigenvalue ``lambda`` of H needs ``|1 - eta lambda| < 1``, i.e. eta
+    between 0 and ``2 Re(lambda) / |lambda|^2``; the range is the intersection over all
+    eigenvalues, computed from the numerical spectrum so it is right for non-triangular H
+    (assumed delay longer than the true one). Monotone: ``||I - eta H||_2`` is convex in eta
+    and equals 1 at eta = 0, so its sublevel set is an interval with 0 at one end, found by
+    a scalar minimisation and a bracketed root search.
+    """
+    H = lifted.H if isinstance(lifted, LiftedSystem) else np.asarray(lifted, dtype=float)
+    if H.ndim != 2 or H.shape[0] != H.shape[1]:
+        raise DimensionError(f"eta_range needs a square lifted matrix, got shape {H.shape}")
+    if criterion == "spectral_radius":
+        size = lifted.ny if isinstance(lifted, LiftedSystem) else 1
+        return _asymptotic_range(block_triangular_eigenvalues(H, size))
+    if criterion == "singular_value":
+        return _monotone_range(H)
+    raise SpecError(
+        f"criterion: expected one of 'spectral_radius', 'singular_value', got {criterion!r}"
+    )
+
+
+def _asymptotic_range(eigenvalues: np.ndarray) -> EtaRange:
+    real = eigenvalues.real
+    scale = np.max(np.abs(eigenvalues))
+    if scale == 0 or np.any(np.abs(real) <= 1e-12 * scale) or not (np.all(real > 0) or np.all(real < 0)):
+        return EtaRange(float("nan"), float("nan"))
+    limits = 2.0 * real / np.abs(eigenvalues) ** 2
+    if np.all(real > 0):
+        return EtaRange(0.0, float(np.min(limits)))
+    return EtaRange(float(np.max(limits)), 0.0)
+
+
+def _monotone_range(H: np.ndarray) -> EtaRange:
+    identity = np.eye(H.shape[0])
+
+    def excess(eta: float) -> float:
+        return float(np.linalg.norm(identity - eta * H, 2)) - 1.0
+
+    sigma = np.linalg.norm(H, 2)
+    if sigma == 0:
+        return EtaRange(float("nan"), float("nan"))
+    bound = 4.0 / sigma
+    best = None
+    for side in (1.0, -1.0):
+        result = minimize_scalar(excess, bounds=sorted((0.0, side * bound)), method="bounded",
+                                 options={"xatol": 1e-12 * bound})
+        if result.fun < -1e-12 and (best is None or result.fun < best.fun):
+            best = result
+    if best is None:
+        return EtaRange(float("nan"), float("nan"))
+    far = 2.0 * best.x
+    while excess(far) <= 0:
+        far *= 2.0
+    edge = brentq(excess, best.x, far, xtol=1e-14 * abs(far))
+    return EtaRange(0.0, float(edge)) if edge > 0 else EtaRange(float(edge), 0.0)
+
+
+def deadbeat_gain(lifted: LiftedSystem) -> np.ndarray | float:
+    """Deadbeat gain ``h_d^{-1}`` of the assumed delay d (``1/h_d`` for SISO).
+
+    With a triangular H (d equal to the relative degree) it puts every eigenvalue of
+    ``I - H A`` at 0; for a non-triangular H (d too long) it need not even converge.
+
+    Raises
+    ------
+    SpecError
+        When ``h_d`` is zero or singular (assumed delay shorter than the relative degree).
+    """
+    block = lifted.first_markov
+    scale = np.linalg.norm(lifted.markov.reshape(lifted.markov.shape[0], -1), axis=1).max()
+    if block.shape[0] != block.shape[1] or np.linalg.matrix_rank(block, tol=1e-10 * scale) < block.shape[0]:
+        raise SpecError(
+            f"no deadbeat gain: the Markov block h_{lifted.delay} of the assumed delay is "
+            f"singular or not square (relative degree {lifted.relative_degree})"
+        )
+    inverse = np.linalg.inv(block)
+    return float(inverse[0, 0]) if inverse.shape == (1, 1) else inverse
+
+
+def condition_number(lifted: LiftedSystem | np.ndarray) -> float:
+    """2-norm condition number of the lifted matrix (large for unstable plants)."""
+    H = lifted.H if isinstance(lifted, LiftedSystem) else np.asarray(lifted, dtype=float)
+    return float(np.linalg.cond(H))
+
+
+def fixed_point(H: np.ndarray, A: np.ndarray, Q: np.ndarray | None, initial_error: np.ndarray):
+    """Limit of a converging linear iteration started from ``u_0 = 0``.
+
+    ``u_{k+1} = Q (u_k + A e_k)``, ``e_k = e_0 - H u_k`` has the fixed point
+    ``u* = (I - Q (I - A H))^{-1} Q A e_0`` and ``e* = e_0 - H u*`` (``Q = I`` without filter).
+
+    Parameters
+    ----------
+    H : (n_y, n_u) ndarray
+    A : (n_u, n_y) ndarray
+    Q : (n_u, n_u) ndarray or None
+    initial_error : (n_y,) ndarray
+
+    Returns
+    -------
+    (u_star, e_star) : tuple of ndarray
+    """
+    n_u = H.shape[1]
+    Q = np.eye(n_u) if Q is None else Q
+    u_star = np.linalg.solve(np.eye(n_u) - Q @ (np.eye(n_u) - A @ H), Q @ A @ initial_error)
+    return u_star, initial_error - H @ u_star
+
+
+# ---------------------------------------------------------------------------------------------
+# Certificates of a law on a design model, and the assessment of a verification run
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Certificate:
+    """What is proven about a linear law on its design model, recomputed from the lifted model.
+
+    Attributes
+    ----------
+    law : str
+        Name of the law.
+    convergence : Convergence
+        Spectral radius, largest singular value and transient peak of the iteration.
+    delay : int
+        Assumed delay of the lifted window.
+    relative_degree : int
+        True delay of the design map ``u_ff -> y``.
+    window : int
+        Samples in the lifted window (trial length minus delay).
+    first_markov : (ny, nu) ndarray
+        ``h_d``, the diagonal block of the lifted H.
+    eta_range_asymptotic, eta_range_monotone : EtaRange or None
+        Scalar gains ``A = eta I`` with ``rho < 1`` / ``||.||_2 < 1`` (square plants).
+    deadbeat_gain : float, (nu, ny) ndarray or None
+        ``h_d^{-1}``, when ``h_d`` is invertible.
+    condition_number : float
+        Of the lifted H.
+    robust : bool or None
+        Whether a plant set is covered (None: one design model only).
+    plants : int
+        How many plants the certificate covers.
+    statement : str
+        What is proven, in words.
+    """
+
+    law: str
+    convergence: Convergence
+    delay: int
+    relative_degree: int
+    window: int
+    first_markov: np.ndarray
+    eta_range_asymptotic: EtaRange | None
+    eta_range_monotone: EtaRange | None
+    deadbeat_gain: object
+    condition_number: float
+    robust: bool | None
+    plants: int
+    statement: str
+
+    @property
+    def spectral_radius(self) -> float:
+        return self.convergence.spectral_radius
+
+    @property
+    def max_singular_value(self) -> float:
+        return self.convergence.max_singular_value
+
+
+def certify(law, problem) -> Certificate:
+    """Certificate of a linear learning law on the design loop of ``problem``.
+
+    Parameters
+    ----------
+    law : LearningLaw
+        A law with ``linear_model(problem)``.
+    problem : LearningProblem
+        Design loop and trial length.
+
+    Returns
+    -------
+    Certificate
+    """
+    linear = law.linear_model(problem)
+    lifted = linear.lifted
+    result = convergence(lifted, linear.A, Q=linear.Q)
+    square = lifted.ny == lifted.nu
+    try:
+        deadbeat = deadbeat_gain(lifted)
+    except SpecError:
+        deadbeat = None
+    return Certificate(
+        law=law.name,
+        convergence=result,
+        delay=lifted.delay,
+        relative_degree=lifted.relative_degree,
+        window=lifted.samples,
+        first_markov=lifted.first_markov,
+        eta_range_asymptotic=eta_range(lifted) if square else None,
+        eta_range_monotone=eta_range(lifted, criterion="singular_value") if square else None,
+        deadbeat_gain=deadbeat,
+        condition_number=condition_number(lifted),
+        robust=None,
+        plants=1,
+        statement=_statement(result, lifted),
+    )
+
+
+def _statement(result: Convergence, lifted: LiftedSystem) -> str:
+    matrix = "I - H A" if result.domain == "error" else "Q (I - A H)"
+    signal = "error" if result.domain == "error" else "feed-forward input"
+    parts = [f"On the design model (one plant, assumed delay {lifted.delay}, relative degree "
+             f"{lifted.relative_degree}, {lifted.samples}-sample window), the trial-to-trial iteration "
+             f"matrix {matrix} has spectral radius {result.spectral_radius:.4g} and largest singular "
+             f"value {result.max_singular_value:.4g}."]
+    if result.asymptotic:
+        parts.append(f"The {signal} converges asymptotically (rho < 1) for any repetitive disturbance.")
+    else:
+        parts.append(f"The {signal} does NOT converge asymptotically (rho >= 1).")
+    if result.monotone:
+        parts.append(f"Its 2-norm decreases monotonically, at least by the factor "
+                     f"{result.max_singular_value:.4g} per trial.")
+    else:
+        parts.append(f"Monotone decrease of the 2-norm is not proven (||M||_2 >= 1); the norm may grow "
+                     f"by up to {result.transient_peak:.4g} before it decays.")
+    if result.domain == "input":
+        parts.append("With a Q-filter the error converges to a non-zero limit (the fixed point).")
+    parts.append("No plant-model mismatch is covered by this certificate.")
+    return " ".join(parts)
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """Simulated trials against what the lifted model predicts.
+
+    Attributes
+    ----------
+    predicted_error_norm : (trials+1,) ndarray
+        Error 2-norms the lifted design model predicts from the simulated trial-0 error.
+    simulated_error_norm : (trials+1,) ndarray
+    ratios : (trials,) ndarray
+        Simulated ``||e_{k+1}|| / ||e_k||``.
+    prediction_deviation : float
+        ``max_k |simulated - predicted| / ||e_0||`` (0 up to round-off on the design model
+        without noise; large on a mismatched plant).
+    limit_error_norm : float
+        Error 2-norm of the predicted fixed point (0 without a Q-filter).
+    feedback_reduction : float
+        ``||u_fb,final|| / ||u_fb,0||`` (NaN without feedback).
+    """
+
+    predicted_error_norm: np.ndarray
+    simulated_error_norm: np.ndarray
+    ratios: np.ndarray
+    prediction_deviation: float
+    limit_error_norm: float
+    feedback_reduction: float
+
+
+def assess(history, law, problem) -> Assessment:
+    """Compare a History with the lifted model's prediction of the same trials.
+
+    The prediction iterates ``u_{k+1} = Q (u_k + A e_k)``, ``e_k = e_0 - H u_k`` on the lifted
+    window from the simulated trial-0 error; samples before the window (``t < d``) cannot be
+    changed by learning and are carried unchanged.
+    """
+    linear = law.linear_model(problem)
+    lifted = linear.lifted
+    d, n = lifted.delay, lifted.samples
+    e0 = history.trials[0].e
+    inside0 = e0[d:d + n].reshape(-1)
+    before = np.linalg.norm(e0[:d])
+    H = lifted.H
+    A = expand_gain(linear.A, rows=H.shape[1], cols=H.shape[0], block=(lifted.nu, lifted.ny))
+    Q = np.eye(H.shape[1]) if linear.Q is None else linear.Q
+    u = np.zeros(H.shape[1])
+    predicted = []
+    for _ in range(len(history.trials)):
+        e = inside0 - H @ u
+        predicted.append(np.hypot(before, np.linalg.norm(e)))
+        u = Q @ (u + A @ e)
+    predicted = np.asarray(predicted)
+    simulated = history.error_norm
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = simulated[1:] / simulated[:-1]
+    try:
+        _, e_star = fixed_point(H, A, linear.Q, inside0)
+        limit = float(np.hypot(before, np.linalg.norm(e_star)))
+    except np.linalg.LinAlgError:
+        limit = float("nan")
+    feedback = history.feedback_norm
+    return Assessment(
+        predicted_error_norm=predicted,
+        simulated_error_norm=simulated,
+        ratios=ratios,
+        prediction_deviation=float(np.max(np.abs(simulated - predicted)) / max(simulated[0], 1e-300)),
+        limit_error_norm=limit,
+        feedback_reduction=float(feedback[-1] / feedback[0]) if feedback[0] > 0 else float("nan"),
+    )

@@ -1,0 +1,105 @@
+"""Command line: ``optilc design SPEC.yaml`` and ``optilc validate SPEC.yaml``.
+
+Exit codes (DESIGN.md): 0 success; 2 a bad spec or a refused output directory (one paragraph,
+no traceback); 1 a design that cannot be made (infeasible, solver or simulation failure).
+The CLI only calls public functions, in the order of the data flow in DESIGN.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from . import __version__
+from .errors import InfeasibleDesign, SolverFailure, SpecError
+
+__all__ = ["main"]
+
+EXIT_OK, EXIT_DESIGN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="optilc", description="Design iterative learning control laws from a YAML spec: a "
+        "learning law, its convergence certificate, a verification by simulated trials, and an "
+        "HTML report with a summary.json twin.")
+    parser.add_argument("--version", action="version", version=f"optilc {__version__}")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND")
+    design = commands.add_parser("design", help="design, verify and write report.html + summary.json")
+    design.add_argument("spec", metavar="SPEC.yaml", help="design spec (see docs/spec.md)")
+    design.add_argument("--out", metavar="DIR", help="output directory (default reports/<spec name>/)")
+    design.add_argument("--force", action="store_true", help="replace an existing report in DIR")
+    design.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
+    validate = commands.add_parser("validate", help="check a spec without designing")
+    validate.add_argument("spec", metavar="SPEC.yaml")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help(sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        if args.command == "validate":
+            return _validate(args)
+        return _design(args)
+    except SpecError as error:
+        _say(f"optilc: error: {error}")
+        return EXIT_BAD_INPUT
+    except (InfeasibleDesign, SolverFailure) as error:
+        _say(f"optilc: the design cannot be made: {error}")
+        return EXIT_DESIGN_FAILED
+
+
+def _say(message: str) -> None:
+    print(message, file=sys.stderr)
+
+
+def _validate(args) -> int:
+    from . import design, spec
+
+    loaded = spec.load(args.spec)
+    built = design.build(loaded)
+    _say(f"optilc: {args.spec} is a valid spec ({loaded.name}: {built.law.name} learning, "
+         f"{loaded.task.samples} samples, {loaded.verify.trials} trials)")
+    return EXIT_OK
+
+
+def _design(args) -> int:
+    from . import analysis, design, ilc, report, spec
+
+    started = time.perf_counter()
+    progress = (lambda message: None) if args.quiet else (lambda message: _say(f"optilc: {message}"))
+    loaded = spec.load(args.spec)
+    out_dir = Path(args.out) if args.out else Path("reports") / loaded.name
+    report.check_output(out_dir, force=args.force)
+    built = design.build(loaded)
+    problem = ilc.LearningProblem(loop=built.loop, samples=loaded.task.samples)
+    certificate = analysis.certify(built.law, problem)
+    progress(f"certificate: spectral radius {certificate.spectral_radius:.4g}, max singular value "
+             f"{certificate.max_singular_value:.4g}")
+    if not certificate.convergence.asymptotic:
+        progress("warning: the certificate does not prove convergence; the trials show what happens")
+    runs = []
+    loops = [("design model", None)] + ([("actual plant", built.actual_loop)] if built.actual_loop else [])
+    for label, actual in loops:
+        history = ilc.run(built.loop, built.law, reference=built.reference, trials=built.trials,
+                          actual=actual, disturbances=built.disturbances,
+                          progress=not args.quiet and built.trials > 50)
+        assessment = analysis.assess(history, built.law, problem)
+        runs.append(report.model.Verification(label=label, history=history, assessment=assessment))
+        progress(f"{label}: error 2-norm {history.error_norm[0]:.4g} -> {history.error_norm[-1]:.4g} "
+                 f"over {built.trials} trials")
+    model = report.build(built, certificate, runs)
+    written = report.write(model, out_dir, force=args.force)
+    progress(f"wrote {', '.join(str(p) for p in written)} in {time.perf_counter() - started:.2f} s")
+    return EXIT_OK
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

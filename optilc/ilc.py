@@ -1,0 +1,218 @@
+"""The experiment: one generic trial loop for every learning law (DESIGN.md data flow).
+
+``run(loop, law, reference=..., trials=...)`` simulates trial 0 with the initial feed-forward,
+then asks the law for the next feed-forward after every trial. The law is initialised on the
+*design* loop; the trials run on ``actual`` (another plant in the same loop) when given, which
+is how plant-model mismatch is verified.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from .errors import DimensionError, SpecError
+from .lifted import LiftedSystem, lift, markov_parameters, relative_degree
+from .sim import TrialRecord, TwoDofLoop, _as_signal
+
+__all__ = ["Disturbances", "History", "LearningProblem", "run"]
+
+
+@dataclass(frozen=True, eq=False)
+class LearningProblem:
+    """What the law may know: the design loop, the trial length and its lifted model.
+
+    Attributes
+    ----------
+    loop : TwoDofLoop
+        Design model of the loop.
+    samples : int
+        Trial length N.
+    """
+
+    loop: TwoDofLoop
+    samples: int
+    _lifted: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def nu(self) -> int:
+        return self.loop.nu
+
+    @property
+    def ny(self) -> int:
+        return self.loop.ny
+
+    @property
+    def dt(self) -> float:
+        return self.loop.dt
+
+    @cached_property
+    def markov(self) -> np.ndarray:
+        """(2N + order, ny, nu) Markov parameters of the design map u_ff -> y."""
+        system = self.loop.feedforward_system()
+        return markov_parameters(system, 2 * self.samples + system.nstates + 1)
+
+    @property
+    def relative_degree(self) -> int:
+        """True delay of the design map u_ff -> y (first non-zero Markov block)."""
+        return relative_degree(self.markov)
+
+    def lifted(self, delay: int | None = None) -> LiftedSystem:
+        """Lifted design model over the window ``n = N - d`` for assumed delay ``d`` (cached)."""
+        used = self.relative_degree if delay is None else delay
+        if used not in self._lifted:
+            lifted = lift(self.markov, self.samples - used, delay=used)
+            self._lifted[used] = LiftedSystem(
+                markov=lifted.markov, samples=lifted.samples, delay=used,
+                relative_degree=lifted.relative_degree, dt=self.dt, source="design loop u_ff -> y")
+        return self._lifted[used]
+
+    def feedback_markov(self, count: int) -> np.ndarray:
+        """(count, nu, ny) Markov parameters of the feedback controller K."""
+        if self.loop.feedback is None:
+            raise SpecError("the loop has no feedback controller")
+        return markov_parameters(self.loop.feedback.system, count)
+
+
+@dataclass(frozen=True)
+class Disturbances:
+    """Exogenous signals of the trials.
+
+    Attributes
+    ----------
+    output : (N, ny) ndarray or None
+        Repetitive output disturbance v (the same every trial).
+    input : (N, nu) ndarray or None
+        Repetitive input disturbance d.
+    noise_std : float
+        Standard deviation of white measurement noise, new every trial.
+    seed : int
+        Seed of ``numpy.random.default_rng`` for the noise.
+    """
+
+    output: np.ndarray | None = None
+    input: np.ndarray | None = None
+    noise_std: float = 0.0
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class History:
+    """Signals of every trial, trial 0 first (before any learning).
+
+    Attributes
+    ----------
+    t : (N,) ndarray
+        Sample times in seconds.
+    reference : (N, ny) ndarray
+    trials : tuple of TrialRecord
+        ``trials[k]`` is trial k; there are ``learning trials + 1`` of them.
+    law : str
+        Name of the learning law.
+    actual : bool
+        True when the trials ran on a plant other than the design model.
+    """
+
+    t: np.ndarray
+    reference: np.ndarray
+    trials: tuple[TrialRecord, ...]
+    law: str
+    actual: bool = False
+
+    def stack(self, name: str) -> np.ndarray:
+        """(trials+1, N, channels) array of one signal (``y``, ``e``, ``u_ff``, ``u_fb``, ...)."""
+        return np.stack([getattr(trial, name) for trial in self.trials])
+
+    @property
+    def y(self) -> np.ndarray:
+        return self.stack("y")
+
+    @property
+    def e(self) -> np.ndarray:
+        return self.stack("e")
+
+    @property
+    def u_ff(self) -> np.ndarray:
+        return self.stack("u_ff")
+
+    @property
+    def u_fb(self) -> np.ndarray:
+        return self.stack("u_fb")
+
+    @property
+    def error_norm(self) -> np.ndarray:
+        """(trials+1,) 2-norm of each trial's error vector (all samples and channels)."""
+        return np.linalg.norm(self.e.reshape(len(self.trials), -1), axis=1)
+
+    @property
+    def error_rms(self) -> np.ndarray:
+        """(trials+1,) root-mean-square error per trial."""
+        return np.sqrt(np.mean(self.e.reshape(len(self.trials), -1) ** 2, axis=1))
+
+    @property
+    def error_max(self) -> np.ndarray:
+        """(trials+1,) largest absolute error per trial."""
+        return np.max(np.abs(self.e.reshape(len(self.trials), -1)), axis=1)
+
+    @property
+    def feedback_norm(self) -> np.ndarray:
+        """(trials+1,) 2-norm of each trial's feedback input."""
+        return np.linalg.norm(self.u_fb.reshape(len(self.trials), -1), axis=1)
+
+
+def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
+        actual: TwoDofLoop | None = None, disturbances: Disturbances | None = None,
+        u0: np.ndarray | None = None, progress: bool = False) -> History:
+    """Run ``trials`` learning trials after trial 0 and return their History.
+
+    Parameters
+    ----------
+    loop : TwoDofLoop
+        Design model: the law is initialised on it.
+    law : LearningLaw
+        Any object with ``init(problem)`` and ``update(workspace, u, e, trial=...)``.
+    reference : (N,) or (N, ny) ndarray
+        Desired output, sample i at time ``i * loop.dt``.
+    trials : int
+        Number of learning updates (the History has trials + 1 trials).
+    actual : TwoDofLoop, optional
+        Loop the trials run on (default the design loop).
+    disturbances : Disturbances, optional
+        Repetitive disturbances and seeded measurement noise.
+    u0 : (N, nu) ndarray, optional
+        Feed-forward of trial 0 (default zero).
+    progress : bool
+        Print one line per trial on stderr.
+
+    Returns
+    -------
+    History
+    """
+    if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 0:
+        raise SpecError(f"trials: expected a non-negative integer, got {trials!r}")
+    reference = _as_signal(reference, None, loop.ny, "reference")
+    samples = reference.shape[0]
+    disturbances = disturbances or Disturbances()
+    plant_loop = actual or loop
+    if (plant_loop.nu, plant_loop.ny) != (loop.nu, loop.ny) or abs(plant_loop.dt - loop.dt) > 1e-12 * loop.dt:
+        raise DimensionError("the actual loop must have the design loop's channels and sample time")
+    workspace = law.init(LearningProblem(loop=loop, samples=samples))
+    u = np.zeros((samples, loop.nu)) if u0 is None else _as_signal(u0, samples, loop.nu, "u0").copy()
+    rng = np.random.default_rng(disturbances.seed)
+    records = []
+    for k in range(trials + 1):
+        noise = (disturbances.noise_std * rng.standard_normal((samples, loop.ny))
+                 if disturbances.noise_std > 0 else None)
+        record = plant_loop.simulate(u, reference, output_disturbance=disturbances.output,
+                                     input_disturbance=disturbances.input, noise=noise)
+        records.append(record)
+        if progress:
+            print(f"trial {k:3d}: error norm {np.linalg.norm(record.e):.4e}", file=sys.stderr)
+        if k < trials:
+            u = law.update(workspace, u, record.e_measured, trial=record)
+    t = loop.dt * np.arange(samples)
+    return History(t=t, reference=reference, trials=tuple(records), law=law.name,
+                   actual=actual is not None)

@@ -1,0 +1,48 @@
+"""CasADi plants: LTI ones from python-control (this package grows ode and manipulator plants).
+
+:func:`build` turns a validated spec section into a plant object.
+"""
+
+from __future__ import annotations
+
+from ..errors import SpecError
+from .linear import LinearPlant, from_state_space, from_transfer_function
+
+__all__ = ["LinearPlant", "build"]
+
+
+def build(model, *, dt: float, path: str, default_domain: str) -> LinearPlant:
+    """Build a plant or controller from its spec section.
+
+    Parameters
+    ----------
+    model : TransferFunctionModel or StateSpaceModel
+        Validated spec section (``optilc.spec``).
+    dt : float
+        Sample time of the loop in seconds.
+    path : str
+        Key path of the section, for error messages (``"plant"``, ``"feedback"``, ...).
+    default_domain : {"continuous", "discrete"}
+        Domain when the section does not say (plants: continuous, controllers: discrete).
+
+    Returns
+    -------
+    LinearPlant
+    """
+    continuous = (model.domain or default_domain) == "continuous"
+    name = path.replace(".", "_")
+    try:
+        if model.kind == "transfer_function":
+            return from_transfer_function(model.num, model.den, dt=dt, continuous=continuous,
+                                          method=model.method, name=name, path=path)
+        if model.kind == "state_space":
+            return from_state_space(model.A, model.B, model.C, model.D, dt=dt, continuous=continuous,
+                                    method=model.method, name=name, path=path)
+    except SpecError as error:
+        if error.path:
+            raise
+        raise SpecError(error.message, path=path) from None
+    except ValueError as error:  # DimensionError and python-control's own checks
+        message = str(error)
+        raise (SpecError(message) if message.startswith(path) else SpecError(message, path=path)) from None
+    raise SpecError(f"expected kind transfer_function or state_space, got {model.kind!r}", path=f"{path}.kind")

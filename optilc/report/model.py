@@ -1,0 +1,350 @@
+"""The report as plain data: ``ReportModel`` (HTML context + summary.json) built from results.
+
+The report draws from the History, the Certificate and the Assessment (never from a controller
+object); figures are rendered here to inline SVG so the model holds only text and numbers.
+"""
+
+from __future__ import annotations
+
+import datetime as _datetime
+import math
+from dataclasses import dataclass
+from importlib import metadata
+
+import numpy as np
+
+from .. import __version__
+
+__all__ = ["ReportModel", "build", "library_versions"]
+
+#: Libraries whose versions the report header records.
+LIBRARIES = ("numpy", "scipy", "control", "casadi", "cvxpy", "osqp", "clarabel", "matplotlib",
+             "pyyaml", "pydantic", "jinja2")
+
+
+@dataclass(frozen=True)
+class ReportModel:
+    """What the renderer writes: the HTML context and the summary.json object."""
+
+    context: dict
+    summary: dict
+
+
+def library_versions() -> dict[str, str]:
+    """Installed versions of the libraries optilc uses (without importing them)."""
+    versions = {}
+    for name in LIBRARIES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+@dataclass(frozen=True)
+class Verification:
+    """One verification run for the report: a label, its History and Assessment."""
+
+    label: str
+    history: object
+    assessment: object
+
+
+def build(design, certificate, runs: list[Verification], *, date: str | None = None) -> ReportModel:
+    """Assemble the report of one design.
+
+    Parameters
+    ----------
+    design : optilc.design.Design
+    certificate : optilc.analysis.Certificate
+    runs : list of Verification
+        The run on the design model first, then the run on the actual plant, if any.
+    date : str, optional
+        ISO timestamp for the header (default now, UTC).
+    """
+    spec = design.spec
+    date = date or _datetime.datetime.now(_datetime.timezone.utc).isoformat(timespec="seconds")
+    versions = library_versions()
+    summary = _summary(design, certificate, runs, date=date, versions=versions)
+    from . import figures
+
+    sections = [
+        _design_section(design),
+        _certificate_section(design, certificate, figures),
+        *[_verification_section(design, certificate, run, figures, index) for index, run in enumerate(runs)],
+    ]
+    nominal = runs[0].history
+    verdict = ("converges" if certificate.convergence.asymptotic else "does not converge")
+    summary_line = (f"{certificate.law} learning {verdict} on the design model "
+                    f"(spectral radius {certificate.spectral_radius:.4g}, max singular value "
+                    f"{certificate.max_singular_value:.4g}); over {len(nominal.trials) - 1} simulated trials "
+                    f"the error 2-norm went from {nominal.error_norm[0]:.4g} to {nominal.error_norm[-1]:.4g}.")
+    context = {
+        "title": f"optilc design report: {spec.name}",
+        "header": {"optilc_version": __version__, "date": date, "spec_name": spec.name,
+                   "spec_sha256": spec.sha256, "spec_path": spec.source_path, "libraries": versions},
+        "summary_line": summary_line,
+        "sections": sections,
+    }
+    return ReportModel(context=context, summary=summary)
+
+
+# ---------------------------------------------------------------------------------------------
+# summary.json
+# ---------------------------------------------------------------------------------------------
+
+def plain(value):
+    """JSON-ready copy: arrays to lists, NaN/inf to None, complex to [re, im]."""
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return plain(value.tolist())
+    if isinstance(value, (complex, np.complexfloating)):
+        return [plain(value.real), plain(value.imag)]
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, (np.integer, int)):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+def _range(r):
+    return None if r is None or r.empty else [r.low, r.high]
+
+
+def _certificate_summary(certificate) -> dict:
+    c = certificate.convergence
+    return {
+        "spectral_radius": c.spectral_radius,
+        "max_singular_value": c.max_singular_value,
+        "transient_peak": c.transient_peak,
+        "asymptotic": c.asymptotic,
+        "monotone": c.monotone,
+        "domain": c.domain,
+        "robust": certificate.robust,
+        "plants": certificate.plants,
+        "delay": certificate.delay,
+        "relative_degree": certificate.relative_degree,
+        "window": certificate.window,
+        "first_markov": certificate.first_markov,
+        "eta_range_asymptotic": _range(certificate.eta_range_asymptotic),
+        "eta_range_monotone": _range(certificate.eta_range_monotone),
+        "deadbeat_gain": certificate.deadbeat_gain,
+        "condition_number": certificate.condition_number,
+        "statement": certificate.statement,
+    }
+
+
+def _run_summary(run: Verification) -> dict:
+    h, a = run.history, run.assessment
+    return {
+        "plant": run.label,
+        "trials": len(h.trials) - 1,
+        "error_norm": h.error_norm,
+        "error_rms": h.error_rms,
+        "error_max": h.error_max,
+        "feedback_norm": h.feedback_norm,
+        "predicted_error_norm": a.predicted_error_norm,
+        "error_ratio": a.ratios,
+        "prediction_deviation": a.prediction_deviation,
+        "limit_error_norm": a.limit_error_norm,
+        "feedback_reduction": a.feedback_reduction,
+    }
+
+
+def _summary(design, certificate, runs, *, date: str, versions: dict) -> dict:
+    spec = design.spec
+    verification = _run_summary(runs[0])
+    verification["actual"] = _run_summary(runs[1]) if len(runs) > 1 else None
+    return plain({
+        "optilc_version": __version__,
+        "spec_name": spec.name,
+        "spec_sha256": spec.sha256,
+        "spec_path": spec.source_path,
+        "date": date,
+        "design": {"law": design.law.name, **design.law.parameters(),
+                   "certificate": _certificate_summary(certificate)},
+        "verification": verification,
+        "libraries": versions,
+    })
+
+
+# ---------------------------------------------------------------------------------------------
+# HTML sections
+# ---------------------------------------------------------------------------------------------
+
+def _section(id_: str, title: str, *, paragraphs=(), tables=(), figures=(), notes=()) -> dict:
+    return {"id": id_, "title": title, "paragraphs": list(paragraphs), "tables": list(tables),
+            "figures": list(figures), "notes": list(notes)}
+
+
+def _signal_text(value) -> str:
+    if value is None:
+        return "none"
+    if isinstance(value, list):
+        return "; ".join(_signal_text(v) for v in value)
+    if isinstance(value, float):
+        return f"{value:g}"
+    text = getattr(value, "text", None)
+    return text if text is not None else f"CSV {value.csv} (column {value.column})"
+
+
+def _design_section(design) -> dict:
+    spec, loop = design.spec, design.loop
+    feedback = loop.feedback.description if loop.feedback is not None else "none (open loop)"
+    parameters = ", ".join(f"{k} = {_short(v)}" for k, v in design.law.parameters().items())
+    rows = [
+        ["plant", loop.plant.description],
+        ["feedback K", feedback],
+        ["structure", f"{loop.structure}: u = u_ff + K (r - y)" if loop.feedback is not None
+         else f"{loop.structure}: u = u_ff"],
+        ["sample time", f"{loop.dt:g} s"],
+        ["trial length", f"{design.t.size} samples ({design.t[-1]:g} s)"],
+        ["reference", _signal_text(spec.task.reference)],
+        ["output disturbance", _signal_text(spec.task.disturbance.output)],
+        ["input disturbance", _signal_text(spec.task.disturbance.input)],
+        ["measurement noise", f"std {spec.verify.noise.output_std:g}, seed {spec.verify.noise.seed}"],
+        ["learning law", design.law.name],
+        ["law parameters", parameters],
+        ["verification trials", str(design.trials)],
+        ["actual plant", design.actual_loop.plant.description if design.actual_loop else "none (design model only)"],
+    ]
+    paragraphs = [spec.description] if spec.description else []
+    return _section("design", "Design", paragraphs=paragraphs,
+                    tables=[{"caption": "What was designed", "columns": ["item", "value"], "rows": rows}])
+
+
+def _short(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def _certificate_section(design, certificate, figures) -> dict:
+    c = certificate.convergence
+    rows = [
+        ["spectral radius rho(M)", c.spectral_radius, "asymptotic convergence" if c.asymptotic else "NOT convergent"],
+        ["max singular value ||M||_2", c.max_singular_value, "monotone" if c.monotone else "not proven monotone"],
+        ["transient peak max_k ||M^k||_2 (k <= 200)", c.transient_peak, None],
+        ["assumed delay d / relative degree m", f"{certificate.delay} / {certificate.relative_degree}", None],
+        ["first Markov block h_d", _short_matrix(certificate.first_markov), None],
+        ["admissible scalar eta (rho < 1)", _range_text(certificate.eta_range_asymptotic), None],
+        ["admissible scalar eta (||.||_2 < 1)", _range_text(certificate.eta_range_monotone), None],
+        ["deadbeat gain h_d^-1", _short_matrix(certificate.deadbeat_gain), None],
+        ["condition number of H", certificate.condition_number, None],
+        ["plants covered", certificate.plants, "design model only" if certificate.robust is None else None],
+    ]
+    figs = [{"title": "Eigenvalues of the iteration matrix",
+             "svg": figures.eigenvalue_figure(c.eigenvalues),
+             "caption": f"Eigenvalues of {'I - H A' if c.domain == 'error' else 'Q (I - A H)'} and the unit "
+                        "circle: all inside proves asymptotic convergence."}]
+    sweep = _gain_sweep(design, certificate)
+    if sweep is not None:
+        gains, curves, marks = sweep
+        figs.append({"title": "Scalar gain sweep", "svg": figures.gain_sweep_figure(gains, curves, marks=marks),
+                     "caption": "Spectral radius and largest singular value of I - eta H against a scalar "
+                                "learning gain eta, for the assumed delay."})
+    notes = []
+    if c.asymptotic and not c.monotone:
+        notes.append(f"rho < 1 but ||M||_2 = {c.max_singular_value:.4g} >= 1: the error may grow "
+                     f"(up to x{c.transient_peak:.4g}) before it converges.")
+    if certificate.delay != certificate.relative_degree:
+        notes.append(f"The law assumes delay {certificate.delay} but the design model's relative degree is "
+                     f"{certificate.relative_degree}.")
+    return _section("certificate", "Certificate", paragraphs=[certificate.statement], notes=notes,
+                    tables=[{"caption": "Recomputed from the lifted design model",
+                             "columns": ["quantity", "value", "verdict"], "rows": rows}],
+                    figures=figs)
+
+
+def _gain_sweep(design, certificate):
+    """rho and ||.||_2 of I - eta H over a range of scalar eta (square plants)."""
+    from ..analysis import convergence
+
+    if design.law.name != "p_type" or np.ndim(design.law.eta) != 0:
+        return None
+    lifted_H = None
+    from ..ilc import LearningProblem
+
+    lifted = LearningProblem(loop=design.loop, samples=design.t.size).lifted(certificate.delay)
+    if lifted.ny != lifted.nu:
+        return None
+    lifted_H = lifted.H
+    eta = float(design.law.eta)
+    span = max(abs(eta) * 2.5, abs(certificate.deadbeat_gain or 0) * 2.2)
+    gains = np.linspace(0, span if eta > 0 else -span, 121)
+    rho, sigma = [], []
+    for g in gains:
+        result = convergence(lifted_H, g, block=(lifted.nu, lifted.ny))
+        rho.append(result.spectral_radius)
+        sigma.append(result.max_singular_value)
+    marks = {"design eta": eta}
+    if isinstance(certificate.deadbeat_gain, float):
+        marks["deadbeat"] = certificate.deadbeat_gain
+    return gains, {"spectral radius": np.array(rho), "max singular value": np.array(sigma)}, marks
+
+
+def _range_text(r) -> str:
+    if r is None:
+        return "n/a (non-square plant)"
+    if r.empty:
+        return "none: no scalar gain converges"
+    return f"({r.low:.4g}, {r.high:.4g})"
+
+
+def _short_matrix(value) -> str:
+    if value is None:
+        return "none (singular)"
+    array = np.asarray(value, dtype=float)
+    if array.size == 1:
+        return f"{array.item():.4g}"
+    return np.array2string(array, precision=4, suppress_small=True)
+
+
+def _verification_section(design, certificate, run: Verification, figures, index: int) -> dict:
+    h, a = run.history, run.assessment
+    trials = np.arange(len(h.trials))
+    rows = []
+    for k in trials:
+        rows.append([int(k), h.error_norm[k], a.predicted_error_norm[k], h.error_rms[k], h.error_max[k],
+                     h.feedback_norm[k], a.ratios[k - 1] if k > 0 else None])
+    rate = certificate.spectral_radius
+    last = len(h.trials) - 1
+    figs = [
+        {"title": "Error norm per trial", "svg": figures.error_norm_figure(
+            {"simulated": h.error_norm, "lifted-model prediction": a.predicted_error_norm}, rate=rate,
+            rate_label=f"spectral radius {rate:.4g} per trial"),
+         "caption": "2-norm of the trial error (log scale) beside the geometric decay at the spectral radius."},
+        {"title": "Reference and output", "svg": figures.tracking_figure(
+            h.t, h.reference, {"trial 0": h.trials[0].y, f"trial {last}": h.trials[-1].y}),
+         "caption": "Reference (dashed) and plant output in the first and the last trial."},
+        {"title": "Inputs of the last trial", "svg": figures.inputs_figure(
+            h.t, {f"u_ff (trial {last})": h.trials[-1].u_ff, f"u_fb (trial {last})": h.trials[-1].u_fb}),
+         "caption": "Learned feed-forward and remaining feedback input."},
+    ]
+    paragraphs = [
+        f"{last} learning trials on the {run.label}. Error 2-norm {h.error_norm[0]:.4g} in trial 0 and "
+        f"{h.error_norm[-1]:.4g} in trial {last}; feedback input 2-norm {h.feedback_norm[0]:.4g} -> "
+        f"{h.feedback_norm[-1]:.4g} (ratio {a.feedback_reduction:.3g}).",
+        f"Largest deviation of the simulated error norms from the lifted-model prediction: "
+        f"{a.prediction_deviation:.3g} of the trial-0 norm; predicted limit error norm "
+        f"{a.limit_error_norm:.4g}.",
+    ]
+    notes = []
+    if last > 0 and certificate.convergence.asymptotic:
+        final = a.ratios[-1]
+        notes.append(f"The last per-trial ratio is {final:.4g} against the spectral radius {rate:.4g}: for a "
+                     "triangular Toeplitz H all eigenvalues coincide (one Jordan block), so the norm ratio "
+                     "approaches rho only slowly, like rho (1 + p/k).")
+    if design.spec.verify.noise.output_std > 0:
+        notes.append("Measurement noise is new in every trial: the error does not go to zero but to a "
+                     "noise floor, so the prediction (noise-free) and the simulation part ways there.")
+    return _section(f"verification-{index}", f"Verification on the {run.label}", paragraphs=paragraphs,
+                    notes=notes, figures=figs,
+                    tables=[{"caption": "Per trial (trial 0: before learning)",
+                             "columns": ["trial", "error 2-norm", "predicted", "error RMS", "error max",
+                                         "feedback 2-norm", "ratio to previous"], "rows": rows}])

@@ -1,0 +1,470 @@
+"""Design specs: YAML text -> validated, frozen :class:`DesignSpec` (the schema is the truth).
+
+The schema is written as pydantic models (frozen, unknown keys forbidden); :func:`load` turns
+every validation problem into one :class:`~optilc.errors.SpecError` whose lines each name the
+key path, what was expected and the value found, e.g.::
+
+    learning.eta: expected a number > 0, got -3
+    plant.nmu: unknown key; did you mean 'num'? (valid keys: kind, num, den, dt, domain, method)
+
+Signals are text expressions of ``t`` and ``k`` checked by :mod:`optilc.expr` (never
+``eval``), numbers, or CSV files relative to the spec. docs/spec.md documents every key.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import numpy as np
+from pydantic import (BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag,
+                      ValidationError, field_validator, model_validator)
+from pydantic_core import PydanticCustomError
+
+from . import expr
+from .errors import SpecError
+
+__all__ = ["DesignSpec", "load", "loads"]
+
+
+# ---------------------------------------------------------------------------------------------
+# Shared value types
+# ---------------------------------------------------------------------------------------------
+
+def _number(value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise PydanticCustomError("number", "expected a number")
+    if not np.isfinite(value):
+        raise PydanticCustomError("number", "expected a finite number")
+    return float(value)
+
+
+def _integer(value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise PydanticCustomError("integer", "expected an integer")
+    return value
+
+
+def _number_list(value: Any) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)) or not value:
+        raise PydanticCustomError("number_list", "expected a non-empty list of numbers")
+    return tuple(_number(v) for v in value)
+
+
+def _matrix(value: Any) -> tuple[tuple[float, ...], ...]:
+    """A matrix as a list of rows; a plain number is a 1x1 matrix, a flat list one row."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return ((_number(value),),)
+    if not isinstance(value, (list, tuple)) or not value:
+        raise PydanticCustomError("matrix", "expected a matrix as a list of rows, e.g. [[1, 0], [0, 1]]")
+    rows = value if isinstance(value[0], (list, tuple)) else [value]
+    matrix = tuple(_number_list(row) for row in rows)
+    if len({len(row) for row in matrix}) != 1:
+        raise PydanticCustomError("matrix", "expected rows of equal length")
+    return matrix
+
+
+def _gain(value: Any) -> float | tuple[tuple[float, ...], ...]:
+    if isinstance(value, (list, tuple)):
+        return _matrix(value)
+    return _number(value)
+
+
+def _polynomial(value: Any) -> tuple[float, ...]:
+    """Coefficients (highest power first), or ``{roots: [...], gain: g}``."""
+    if isinstance(value, dict):
+        unknown = set(value) - {"roots", "gain"}
+        if unknown or "roots" not in value:
+            raise PydanticCustomError(
+                "polynomial", "expected a coefficient list or {{roots: [...], gain: number}}")
+        roots = value["roots"]
+        if not isinstance(roots, (list, tuple)):
+            raise PydanticCustomError("polynomial", "roots: expected a list of numbers")
+        parsed = []
+        for root in roots:
+            if isinstance(root, str):
+                try:
+                    parsed.append(complex(root.replace(" ", "")))
+                except ValueError:
+                    raise PydanticCustomError("polynomial", "roots: expected numbers or complex "
+                                              "numbers written like '-1+2j'") from None
+            else:
+                parsed.append(_number(root))
+        from .plants.linear import from_roots
+
+        try:
+            return tuple(from_roots(parsed, gain=_number(value.get("gain", 1.0))))
+        except SpecError as error:
+            raise PydanticCustomError("polynomial", str(error)) from None
+    coefficients = _number_list(value)
+    if not any(coefficients):
+        raise PydanticCustomError("polynomial", "expected at least one non-zero coefficient")
+    return coefficients
+
+
+Number = Annotated[float, BeforeValidator(_number)]
+Integer = Annotated[int, BeforeValidator(_integer)]
+Polynomial = Annotated[tuple[float, ...], BeforeValidator(_polynomial)]
+Matrix = Annotated[tuple[tuple[float, ...], ...], BeforeValidator(_matrix)]
+Gain = Annotated[Union[float, tuple[tuple[float, ...], ...]], BeforeValidator(_gain)]
+
+
+class SpecModel(BaseModel):
+    """Base of every spec section: frozen; an unknown key is an error with a suggestion."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _known_keys(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            raise PydanticCustomError("mapping", "expected a mapping of keys to values")
+        valid = list(cls.model_fields)
+        for key in data:
+            if key not in cls.model_fields:
+                close = difflib.get_close_matches(str(key), valid, n=1, cutoff=0.5)
+                hint = f"did you mean {close[0]!r}? " if close else ""
+                raise PydanticCustomError(
+                    "unknown_key", "unknown key; {hint}valid keys: {valid}",
+                    {"key": str(key), "hint": hint, "valid": ", ".join(valid)})
+        return data
+
+
+# ---------------------------------------------------------------------------------------------
+# Signals
+# ---------------------------------------------------------------------------------------------
+
+class CsvSignal(SpecModel):
+    """A signal read from a CSV file (path relative to the spec), one value per sample."""
+
+    csv: str
+    column: Integer | str = 0
+    skip_header: Integer = 0
+
+
+def _signal(value: Any) -> Any:
+    if isinstance(value, dict):
+        return value
+    if isinstance(value, str):
+        try:
+            return expr.parse(value)
+        except SpecError as error:
+            raise PydanticCustomError("expression", "{message}", {"message": error.message}) from None
+    return _number(value)
+
+
+Signal = Annotated[Union[float, expr.Expression, CsvSignal], BeforeValidator(_signal)]
+#: One signal, or one per channel (a list) for MIMO loops.
+Signals = Annotated[
+    Union[Annotated[Signal, Tag("signal")], Annotated[list[Signal], Tag("signal_list")]],
+    Discriminator(lambda value: "signal_list" if isinstance(value, list) else "signal"),
+]
+
+
+# ---------------------------------------------------------------------------------------------
+# Plants and controllers
+# ---------------------------------------------------------------------------------------------
+
+Domain = Literal["continuous", "discrete"]
+Method = Literal["zoh", "foh", "tustin", "bilinear", "backward_diff", "euler", "impulse"]
+
+
+class TransferFunctionModel(SpecModel):
+    """SISO transfer function num(x)/den(x), x = s (continuous) or z (discrete)."""
+
+    kind: Literal["transfer_function"]
+    num: Polynomial
+    den: Polynomial
+    dt: Annotated[float, Field(gt=0), BeforeValidator(_number)] | None = None
+    domain: Domain | None = None
+    method: Method = "zoh"
+
+
+class StateSpaceModel(SpecModel):
+    """State space x' = A x + B u, y = C x + D u (or the discrete x(k+1) = ...)."""
+
+    kind: Literal["state_space"]
+    A: Matrix
+    B: Matrix
+    C: Matrix
+    D: Matrix | None = None
+    dt: Annotated[float, Field(gt=0), BeforeValidator(_number)] | None = None
+    domain: Domain | None = None
+    method: Method = "zoh"
+
+
+LtiModel = Annotated[Union[TransferFunctionModel, StateSpaceModel], Field(discriminator="kind")]
+
+
+# ---------------------------------------------------------------------------------------------
+# Task, learning, verification
+# ---------------------------------------------------------------------------------------------
+
+class DisturbanceSpec(SpecModel):
+    """Repetitive disturbances (the same in every trial)."""
+
+    output: Signals | None = None
+    input: Signals | None = None
+
+
+class TaskSpec(SpecModel):
+    samples: Annotated[int, Field(ge=2), BeforeValidator(_integer)]
+    reference: Signals
+    disturbance: DisturbanceSpec = DisturbanceSpec()
+
+
+Delay = Annotated[int, Field(ge=0), BeforeValidator(_integer)] | None
+
+
+def _nonzero_gain(value: Any):
+    gain = _gain(value)
+    if not np.any(np.asarray(gain)):
+        raise PydanticCustomError("gain", "expected a non-zero learning gain")
+    return gain
+
+
+class PTypeSpec(SpecModel):
+    law: Literal["p_type"]
+    eta: Annotated[Union[float, tuple[tuple[float, ...], ...]], BeforeValidator(_nonzero_gain)]
+    delay: Delay = None
+
+
+class PreviousFeedbackSpec(SpecModel):
+    law: Literal["previous_feedback"]
+    gain: Number = 1.0
+    shift: Delay = None
+    delay: Delay = None
+
+
+class QFilterOptions(SpecModel):
+    cutoff: Annotated[float, Field(gt=0, lt=1), BeforeValidator(_number)]
+    order: Annotated[int, Field(ge=1, le=10), BeforeValidator(_integer)] = 2
+
+
+class QFilterSpec(SpecModel):
+    law: Literal["q_filter"]
+    q_filter: QFilterOptions
+    gp: Gain
+    gd: Gain = 0.0
+    delay: Delay = None
+
+
+class LiftedSpec(SpecModel):
+    law: Literal["lifted"]
+    A: Matrix | CsvSignal
+    delay: Delay = None
+
+
+LearningSpec = Annotated[Union[PTypeSpec, PreviousFeedbackSpec, QFilterSpec, LiftedSpec],
+                         Field(discriminator="law")]
+
+
+class NoiseSpec(SpecModel):
+    output_std: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+    seed: Integer = 0
+
+
+class VerifySpec(SpecModel):
+    trials: Annotated[int, Field(ge=0, le=100_000), BeforeValidator(_integer)] = 20
+    actual: LtiModel | None = None
+    noise: NoiseSpec = NoiseSpec()
+
+
+class DesignSpec(SpecModel):
+    """A whole design: what to track, in which loop, with which law, verified how."""
+
+    name: Annotated[str, Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")]
+    description: str = ""
+    plant: LtiModel
+    feedback: LtiModel | None = None
+    structure: Literal["feedforward"] = "feedforward"
+    task: TaskSpec
+    learning: LearningSpec
+    verify: VerifySpec = VerifySpec()
+
+    # Provenance, filled by load(): not spec keys.
+    source_path: str = Field(default="<string>", exclude=True)
+    sha256: str = Field(default="", exclude=True)
+
+    @field_validator("plant")
+    @classmethod
+    def _plant_needs_dt(cls, plant):
+        if plant.dt is None:
+            raise PydanticCustomError("dt", "expected the sample time dt (seconds) of the loop, "
+                                      "e.g. dt: 1.5; got none")
+        return plant
+
+    @property
+    def dt(self) -> float:
+        """Sample time of the loop in seconds (the plant's dt)."""
+        return float(self.plant.dt)
+
+    @property
+    def base_dir(self) -> Path:
+        """Directory relative to which CSV paths are read."""
+        return Path(self.source_path).parent if self.source_path != "<string>" else Path.cwd()
+
+
+# Keys holding discriminated unions; pydantic inserts the tag into error locations after them.
+_TAGS = {"signal", "signal_list", "transfer_function", "state_space", "p_type", "previous_feedback", "q_filter", "lifted"}
+_PROVENANCE = {"source_path", "sha256"}
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading
+# ---------------------------------------------------------------------------------------------
+
+def load(path: str | Path) -> DesignSpec:
+    """Read and validate a YAML design spec.
+
+    Raises
+    ------
+    SpecError
+        Unreadable file, invalid YAML, or any schema violation (every problem listed).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SpecError(f"no such spec file: {path}") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise SpecError(f"cannot read spec file {path}: {error}") from None
+    return loads(text, source_path=str(path))
+
+
+def loads(text: str, *, source_path: str = "<string>") -> DesignSpec:
+    """Validate a spec given as YAML text (``source_path`` anchors relative CSV paths)."""
+    data = _parse_yaml(text, source_path)
+    if not isinstance(data, dict):
+        raise SpecError(f"{source_path}: expected a mapping of top-level keys (name, plant, task, "
+                        f"learning, ...), got {type(data).__name__}")
+    for key in _PROVENANCE & set(data):
+        raise SpecError(f"unknown key {key!r}", path=key)
+    sha256 = hashlib.sha256(text.encode("utf-8")).hexdigest()
+    try:
+        spec = DesignSpec.model_validate({**data, "source_path": source_path, "sha256": sha256})
+    except ValidationError as error:
+        raise SpecError(_format_errors(error)) from None
+    _check_semantics(spec)
+    return spec
+
+
+class _UniqueKeyLoader:
+    """Build a yaml SafeLoader subclass that rejects duplicate keys (pyyaml keeps the last)."""
+
+    @staticmethod
+    def make():
+        import yaml
+
+        class Loader(yaml.SafeLoader):
+            pass
+
+        def construct_mapping(loader, node, deep=False):
+            seen = {}
+            for key_node, _ in node.value:
+                key = loader.construct_object(key_node, deep=deep)
+                if key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"duplicate key {key!r} (first at line {seen[key] + 1})",
+                        key_node.start_mark)
+                seen[key] = key_node.start_mark.line
+            return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+        Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, construct_mapping)
+        return Loader
+
+
+def _parse_yaml(text: str, source_path: str):
+    import yaml
+
+    try:
+        return yaml.load(text, Loader=_UniqueKeyLoader.make())  # noqa: S506 (SafeLoader subclass)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(error, "problem", None) or str(error)
+        raise SpecError(f"{source_path}: invalid YAML{where}: {problem}") from None
+
+
+def _format_errors(error: ValidationError) -> str:
+    lines = [_format_one(item) for item in error.errors(include_url=False)]
+    unique = list(dict.fromkeys(lines))
+    if len(unique) == 1:
+        return unique[0]
+    return f"{len(unique)} problems in the spec:\n" + "\n".join(f"  {line}" for line in unique)
+
+
+def _location(loc: tuple) -> str:
+    parts = []
+    for item in loc:
+        if isinstance(item, int):
+            parts.append(f"[{item}]")
+        elif item in _TAGS or item.startswith("function-") or "[" in item:
+            continue
+        else:
+            parts.append(("." if parts else "") + item)
+    return "".join(parts) or "<top level>"
+
+
+def _format_one(item: dict) -> str:
+    kind, ctx, value = item["type"], item.get("ctx", {}), item.get("input")
+    path = _location(item["loc"])
+    if kind == "missing":
+        return f"{path}: required key is missing"
+    if kind in ("union_tag_not_found", "union_tag_invalid"):
+        key = ctx.get("discriminator", "kind").strip("'")
+        expected = ctx.get("expected_tags", "")
+        got = ctx.get("tag")
+        close = difflib.get_close_matches(str(got), [t.strip(" '") for t in expected.split(",")], n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        found = f"got {got!r}" if got is not None else "got none"
+        return f"{path}.{key}: expected one of {expected}, {found}{hint}"
+    if kind == "unknown_key":
+        key_path = ctx["key"] if path == "<top level>" else f"{path}.{ctx['key']}"
+        return f"{key_path}: {item['msg']}"
+    if kind == "expression":
+        return f"{path}: {item['msg']}"
+    return f"{path}: {_expected(kind, ctx, item['msg'])}, got {_shown(value)}"
+
+
+def _expected(kind: str, ctx: dict, message: str) -> str:
+    table = {
+        "greater_than": "expected a number > {gt}",
+        "greater_than_equal": "expected a number >= {ge}",
+        "less_than": "expected a number < {lt}",
+        "less_than_equal": "expected a number <= {le}",
+        "literal_error": "expected one of {expected}",
+        "string_type": "expected text",
+        "string_too_short": "expected at least {min_length} character(s)",
+        "string_too_long": "expected at most {max_length} characters",
+        "string_pattern_mismatch": "expected a name of letters, digits, '_', '.', '-'",
+        "list_type": "expected a list",
+        "tuple_type": "expected a list",
+        "model_type": "expected a mapping of keys to values",
+        "dict_type": "expected a mapping of keys to values",
+    }
+    if kind in table:
+        return table[kind].format(**ctx)
+    return message[0].lower() + message[1:] if message else kind
+
+
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _check_semantics(spec: DesignSpec) -> None:
+    """Checks across keys that the schema cannot express (each names its key path)."""
+    if spec.feedback is not None and spec.feedback.dt is not None and abs(spec.feedback.dt - spec.dt) > 1e-12:
+        raise SpecError(f"expected the plant's sample time {spec.dt:g} s or none, got {spec.feedback.dt:g}",
+                        path="feedback.dt")
+    actual = spec.verify.actual
+    if actual is not None and actual.dt is not None and abs(actual.dt - spec.dt) > 1e-12:
+        raise SpecError(f"expected the plant's sample time {spec.dt:g} s or none, got {actual.dt:g}",
+                        path="verify.actual.dt")
+    delay = getattr(spec.learning, "delay", None)
+    if delay is not None and delay >= spec.task.samples:
+        raise SpecError(f"expected a delay shorter than task.samples = {spec.task.samples}, got {delay}",
+                        path="learning.delay")
