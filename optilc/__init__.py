@@ -1,2 +1,30 @@
-"""optilc: optimisation-based iterative learning control design."""
+"""optilc: optimisation-based iterative learning control design.
+
+The public API, re-exported here (DESIGN.md data flow)::
+
+    spec.load -> design.build -> lift / certify -> run -> assess -> report.build / report.write
+
+Heavy libraries (python-control, CasADi, matplotlib) are imported where they are needed, so
+``import optilc`` stays cheap.
+"""
+
 __version__ = "0.1.0"
+
+from .analysis import (Assessment, Certificate, Convergence, EtaRange, assess, certify,
+                       condition_number, convergence, deadbeat_gain, eta_range, fixed_point)
+from .errors import DimensionError, InfeasibleDesign, OptilcError, SolverFailure, SpecError
+from .ilc import Disturbances, History, LearningProblem, run
+from .laws import (LearningLaw, LiftedMatrix, LinearLearning, PreviousFeedback, PType, QFilter,
+                   ZeroPhaseLowPass)
+from .lifted import LiftedSystem, lift, markov_parameters
+from .plants import LinearPlant
+from .sim import TrialRecord, TwoDofLoop
+
+__all__ = [
+    "Assessment", "Certificate", "Convergence", "DimensionError", "Disturbances", "EtaRange",
+    "History", "InfeasibleDesign", "LearningLaw", "LearningProblem", "LiftedMatrix", "LiftedSystem",
+    "LinearLearning", "LinearPlant", "OptilcError", "PType", "PreviousFeedback", "QFilter",
+    "SolverFailure", "SpecError", "TrialRecord", "TwoDofLoop", "ZeroPhaseLowPass", "__version__",
+    "assess", "certify", "condition_number", "convergence", "deadbeat_gain", "eta_range",
+    "fixed_point", "lift", "markov_parameters", "run",
+]

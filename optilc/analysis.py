@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
 
 from .errors import DimensionError, SpecError
 from .lifted import LiftedSystem
@@ -249,6 +248,8 @@ def _asymptotic_range(eigenvalues: np.ndarray) -> EtaRange:
 
 
 def _monotone_range(H: np.ndarray) -> EtaRange:
+    from scipy.optimize import brentq, minimize_scalar
+
     identity = np.eye(H.shape[0])
 
     def excess(eta: float) -> float:

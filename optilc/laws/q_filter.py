@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.signal import butter, lfilter
 
 from ..errors import SpecError
 from ..lifted import toeplitz_blocks
@@ -49,16 +48,22 @@ class ZeroPhaseLowPass:
     @cached_property
     def coefficients(self) -> tuple[np.ndarray, np.ndarray]:
         """(b, a) of the causal Butterworth filter (powers of z^-1)."""
+        from scipy.signal import butter
+
         return butter(self.order, self.cutoff)
 
     def apply(self, signal: np.ndarray) -> np.ndarray:
         """``T T' x`` along axis 0 of a (n, channels) array (zero initial conditions)."""
+        from scipy.signal import lfilter
+
         b, a = self.coefficients
         backward = lfilter(b, a, signal[::-1], axis=0)[::-1]
         return lfilter(b, a, backward, axis=0)
 
     def lifted(self, samples: int, channels: int = 1) -> np.ndarray:
         """(samples*channels, samples*channels) lifted matrix ``T T'`` (per channel)."""
+        from scipy.signal import lfilter
+
         b, a = self.coefficients
         impulse = np.zeros(samples)
         impulse[0] = 1.0

@@ -317,7 +317,7 @@ def _verification_section(design, certificate, run: Verification, figures, index
     figs = [
         {"title": "Error norm per trial", "svg": figures.error_norm_figure(
             {"simulated": h.error_norm, "lifted-model prediction": a.predicted_error_norm}, rate=rate,
-            rate_label=f"spectral radius {rate:.4g} per trial"),
+            rate_label="spectral radius"),
          "caption": "2-norm of the trial error (log scale) beside the geometric decay at the spectral radius."},
         {"title": "Reference and output", "svg": figures.tracking_figure(
             h.t, h.reference, {"trial 0": h.trials[0].y, f"trial {last}": h.trials[-1].y}),
