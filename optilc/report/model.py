@@ -262,29 +262,28 @@ def _certificate_section(design, certificate, figures) -> dict:
 
 
 def _gain_sweep(design, certificate):
-    """rho and ||.||_2 of I - eta H over a range of scalar eta (square plants)."""
-    from ..analysis import convergence
+    """rho and ||.||_2 of I - eta H over a range of scalar eta (scalar P-type laws only)."""
+    from ..analysis import block_triangular_eigenvalues
+    from ..ilc import LearningProblem
 
     if design.law.name != "p_type" or np.ndim(design.law.eta) != 0:
         return None
-    lifted_H = None
-    from ..ilc import LearningProblem
-
     lifted = LearningProblem(loop=design.loop, samples=design.t.size).lifted(certificate.delay)
     if lifted.ny != lifted.nu:
         return None
-    lifted_H = lifted.H
     eta = float(design.law.eta)
-    span = max(abs(eta) * 2.5, abs(certificate.deadbeat_gain or 0) * 2.2)
+    deadbeat = certificate.deadbeat_gain if isinstance(certificate.deadbeat_gain, float) else 0.0
+    span = max(abs(eta) * 2.5, abs(deadbeat) * 2.2)
     gains = np.linspace(0, span if eta > 0 else -span, 121)
+    identity = np.eye(lifted.H.shape[0])
     rho, sigma = [], []
-    for g in gains:
-        result = convergence(lifted_H, g, block=(lifted.nu, lifted.ny))
-        rho.append(result.spectral_radius)
-        sigma.append(result.max_singular_value)
+    for gain in gains:
+        M = identity - gain * lifted.H
+        rho.append(np.max(np.abs(block_triangular_eigenvalues(M, lifted.ny))))
+        sigma.append(np.linalg.norm(M, 2))
     marks = {"design eta": eta}
-    if isinstance(certificate.deadbeat_gain, float):
-        marks["deadbeat"] = certificate.deadbeat_gain
+    if deadbeat:
+        marks["deadbeat"] = deadbeat
     return gains, {"spectral radius": np.array(rho), "max singular value": np.array(sigma)}, marks
 
 
@@ -335,7 +334,9 @@ def _verification_section(design, certificate, run: Verification, figures, index
         f"{a.limit_error_norm:.4g}.",
     ]
     notes = []
-    if last > 0 and certificate.convergence.asymptotic:
+    eigenvalues = certificate.convergence.eigenvalues
+    repeated = np.ptp(np.abs(eigenvalues)) <= 1e-9 * max(np.max(np.abs(eigenvalues)), 1e-300)
+    if last > 0 and certificate.convergence.asymptotic and repeated and eigenvalues.size > 1:
         final = a.ratios[-1]
         notes.append(f"The last per-trial ratio is {final:.4g} against the spectral radius {rate:.4g}: for a "
                      "triangular Toeplitz H all eigenvalues coincide (one Jordan block), so the norm ratio "
