@@ -30,6 +30,14 @@ __all__ = [
 #: Number of trials over which the transient peak max_k ||M^k||_2 is searched.
 TRANSIENT_TRIALS = 200
 
+#: Largest lifted window (samples x channels) analysed with dense matrices. Longer trials get
+#: the structured certificate of a per-sample gain (:func:`long_trial_convergence`), which
+#: never forms H (DESIGN.md numerical rules).
+DENSE_LIMIT = 1500
+
+#: Oversampling of the frequency grid of the long-trial singular-value bound.
+FREQUENCY_OVERSAMPLING = 16
+
 
 @dataclass(frozen=True)
 class Convergence:
@@ -37,8 +45,9 @@ class Convergence:
 
     Attributes
     ----------
-    iteration_matrix : (n, n) ndarray
-        ``M = I - H A`` (error iteration), or ``Q (I - A H)`` with a Q-filter (input iteration).
+    iteration_matrix : (n, n) ndarray or None
+        ``M = I - H A`` (error iteration), or ``Q (I - A H)`` with a Q-filter (input iteration);
+        None for the long-trial certificate, which never forms it.
     eigenvalues : (n,) complex ndarray
         Eigenvalues of ``M`` (exact diagonal blocks when ``M`` is block triangular).
     spectral_radius : float
@@ -46,17 +55,22 @@ class Convergence:
     max_singular_value : float
         ``||M||_2``; ``< 1`` proves monotone decrease of the 2-norm.
     transient_peak : float
-        ``max_{0 <= k <= 200} ||M^k||_2``: how much the norm can grow before it decays.
+        ``max_{0 <= k <= 200} ||M^k||_2``: how much the norm can grow before it decays
+        (NaN when not computed).
     domain : str
         ``"error"`` (no Q-filter) or ``"input"`` (Q-filtered law).
+    method : str
+        ``"dense"`` (exact lifted matrices) or ``"frequency bound"`` (long trials: exact
+        eigenvalues, ``max_singular_value`` an upper bound from the frequency response).
     """
 
-    iteration_matrix: np.ndarray
+    iteration_matrix: np.ndarray | None
     eigenvalues: np.ndarray
     spectral_radius: float
     max_singular_value: float
     transient_peak: float
     domain: str
+    method: str = "dense"
 
     @property
     def asymptotic(self) -> bool:
@@ -167,6 +181,50 @@ def convergence(H, A, *, Q=None, block: tuple[int, int] | None = None) -> Conver
         transient_peak=transient_peak(M),
         domain=domain,
     )
+
+
+def long_trial_convergence(lifted: LiftedSystem, gain) -> Convergence:
+    """Certificate of a per-sample gain ``A = I kron eta`` on a long window, without forming H.
+
+    Parameters
+    ----------
+    lifted : LiftedSystem
+        Lifted model whose assumed delay equals its relative degree (H block triangular).
+    gain : float or (nu, ny) array_like
+        The per-sample gain ``eta``.
+
+    Returns
+    -------
+    Convergence
+        Exact eigenvalues (those of ``I - h_d eta``, each N times) and, as
+        ``max_singular_value``, the bound ``||I - H A||_2 <= max_w sigma_max(I - G(w) eta)``
+        with ``G(w) = sum_{k<N} h_{d+k} e^{-jwk}``: a block Toeplitz section is never larger
+        than the supremum of its symbol. The supremum is taken on a grid of
+        ``16 * 2^ceil(log2 N)`` frequencies (FFT), so it is a sampled value of that bound.
+    """
+    if lifted.delay != lifted.relative_degree:
+        raise SpecError(
+            f"the long-trial certificate needs the assumed delay to equal the relative degree "
+            f"({lifted.relative_degree}), got {lifted.delay}; assumed-delay studies use the dense "
+            f"lifted model, limited to {DENSE_LIMIT} samples x channels", path="learning.delay")
+    eta = np.asarray(gain, dtype=float)
+    eta = eta * np.eye(lifted.nu) if eta.ndim == 0 else eta
+    n, d = lifted.samples, lifted.delay
+    block = np.eye(lifted.ny) - lifted.first_markov @ eta
+    eigenvalues = np.tile(np.linalg.eigvals(block), n)
+    kernel = np.stack([lifted.markov_block(d + k) for k in range(n)])
+    length = FREQUENCY_OVERSAMPLING * 2 ** int(np.ceil(np.log2(n)))
+    symbol = np.fft.fft(kernel, n=length, axis=0)  # (L, ny, nu): G(w_l)
+    bound = float(np.max(np.linalg.svd(np.eye(lifted.ny) - symbol @ eta, compute_uv=False)))
+    rho = float(np.max(np.abs(eigenvalues)))
+    return Convergence(iteration_matrix=None, eigenvalues=eigenvalues, spectral_radius=rho,
+                       max_singular_value=bound, transient_peak=1.0 if bound < 1 else float("nan"),
+                       domain="error", method="frequency bound")
+
+
+def is_long(lifted: LiftedSystem) -> bool:
+    """True when the lifted window is too long for dense analysis (see DENSE_LIMIT)."""
+    return lifted.samples * max(lifted.ny, lifted.nu) > DENSE_LIMIT
 
 
 def block_triangular_eigenvalues(M: np.ndarray, size: int) -> np.ndarray:
@@ -400,12 +458,14 @@ def certify(law, problem) -> Certificate:
     """
     linear = law.linear_model(problem)
     lifted = linear.lifted
-    result = convergence(lifted, linear.A, Q=linear.Q)
     square = lifted.ny == lifted.nu
     try:
         deadbeat = deadbeat_gain(lifted)
     except SpecError:
         deadbeat = None
+    if is_long(lifted):
+        return _long_certificate(law, linear, deadbeat)
+    result = convergence(lifted, linear.A, Q=linear.Q)
     return Certificate(
         law=law.name,
         convergence=result,
@@ -421,6 +481,24 @@ def certify(law, problem) -> Certificate:
         plants=1,
         statement=_statement(result, lifted),
     )
+
+
+def _long_certificate(law, linear, deadbeat) -> Certificate:
+    lifted = linear.lifted
+    if linear.Q is not None or np.ndim(linear.A) == 2 and np.shape(linear.A) != (lifted.nu, lifted.ny):
+        raise SpecError(
+            f"{law.name} learning on a {lifted.samples}-sample window needs the dense lifted "
+            f"certificate, limited to {DENSE_LIMIT} samples x channels; long-trial certificates "
+            "exist so far only for per-sample gains (p_type): shorten the task or use p_type",
+            path="task.samples")
+    result = long_trial_convergence(lifted, linear.A)
+    square = lifted.ny == lifted.nu
+    return Certificate(
+        law=law.name, convergence=result, delay=lifted.delay, relative_degree=lifted.relative_degree,
+        window=lifted.samples, first_markov=lifted.first_markov,
+        eta_range_asymptotic=_asymptotic_range(np.linalg.eigvals(lifted.first_markov)) if square else None,
+        eta_range_monotone=None, deadbeat_gain=deadbeat, condition_number=float("nan"),
+        robust=None, plants=1, statement=_statement(result, lifted))
 
 
 def _statement(result: Convergence, lifted: LiftedSystem) -> str:
@@ -442,6 +520,9 @@ def _statement(result: Convergence, lifted: LiftedSystem) -> str:
                      f"by up to {result.transient_peak:.4g} before it decays.")
     if result.domain == "input":
         parts.append("With a Q-filter the error converges to a non-zero limit (the fixed point).")
+    if result.method == "frequency bound":
+        parts.append("(Long trial: the eigenvalues are exact; the singular value is the frequency-"
+                     "response bound sampled on an FFT grid, not the lifted matrix's own norm.)")
     parts.append("No plant-model mismatch is covered by this certificate.")
     return " ".join(parts)
 
@@ -485,26 +566,17 @@ def assess(history, law, problem) -> Assessment:
     lifted = linear.lifted
     d, n = lifted.delay, lifted.samples
     e0 = history.trials[0].e
-    inside0 = e0[d:d + n].reshape(-1)
     before = np.linalg.norm(e0[:d])
-    H = lifted.H
-    A = expand_gain(linear.A, rows=H.shape[1], cols=H.shape[0], block=(lifted.nu, lifted.ny))
-    Q = np.eye(H.shape[1]) if linear.Q is None else linear.Q
-    u = np.zeros(H.shape[1])
-    predicted = []
-    for _ in range(len(history.trials)):
-        e = inside0 - H @ u
-        predicted.append(np.hypot(before, np.linalg.norm(e)))
-        u = Q @ (u + A @ e)
-    predicted = np.asarray(predicted)
+    inside0 = e0[d:d + n]
+    if is_long(lifted):
+        predicted, limit = _predict_long(lifted, linear.A, inside0, len(history.trials))
+    else:
+        predicted, limit = _predict_dense(lifted, linear, inside0.reshape(-1), len(history.trials))
+    predicted = np.hypot(before, predicted)
+    limit = float(np.hypot(before, limit))
     simulated = history.error_norm
     with np.errstate(divide="ignore", invalid="ignore"):
         ratios = simulated[1:] / simulated[:-1]
-    try:
-        _, e_star = fixed_point(H, A, linear.Q, inside0)
-        limit = float(np.hypot(before, np.linalg.norm(e_star)))
-    except np.linalg.LinAlgError:
-        limit = float("nan")
     feedback = history.feedback_norm
     return Assessment(
         predicted_error_norm=predicted,
@@ -514,3 +586,37 @@ def assess(history, law, problem) -> Assessment:
         limit_error_norm=limit,
         feedback_reduction=float(feedback[-1] / feedback[0]) if feedback[0] > 0 else float("nan"),
     )
+
+
+
+def _predict_dense(lifted, linear, inside0, count):
+    """Error norms of ``u <- Q (u + A e)``, ``e = e_0 - H u`` with dense lifted matrices."""
+    H = lifted.H
+    A = expand_gain(linear.A, rows=H.shape[1], cols=H.shape[0], block=(lifted.nu, lifted.ny))
+    Q = np.eye(H.shape[1]) if linear.Q is None else linear.Q
+    u = np.zeros(H.shape[1])
+    norms = []
+    for _ in range(count):
+        e = inside0 - H @ u
+        norms.append(np.linalg.norm(e))
+        u = Q @ (u + A @ e)
+    try:
+        _, e_star = fixed_point(H, A, linear.Q, inside0)
+        limit = np.linalg.norm(e_star)
+    except np.linalg.LinAlgError:
+        limit = float("nan")
+    return np.asarray(norms), limit
+
+
+def _predict_long(lifted, gain, inside0, count):
+    """The same prediction for a per-sample gain, applying H by convolution (no dense H)."""
+    eta = np.asarray(gain, dtype=float)
+    eta = eta * np.eye(lifted.nu) if eta.ndim == 0 else eta
+    u = np.zeros((lifted.samples, lifted.nu))
+    norms = []
+    for _ in range(count):
+        e = inside0 - lifted.apply(u)
+        norms.append(np.linalg.norm(e))
+        u = u + e @ eta.T
+    # With rho < 1 and no Q-filter the error converges to zero (H and eta invertible blocks).
+    return np.asarray(norms), 0.0

@@ -97,9 +97,11 @@ class LiftedSystem:
         y = np.zeros((n, self.ny))
         # y(d+i) = sum_j h_{d+i-j} u(j): convolve every (output, input) channel pair.
         kernel = np.stack([self.markov_block(k) for k in range(self.delay + n)])
+        from scipy.signal import oaconvolve
+
         for out in range(self.ny):
             for inp in range(self.nu):
-                full = np.convolve(kernel[:, out, inp], u[:, inp])
+                full = oaconvolve(kernel[:, out, inp], u[:, inp])
                 y[:, out] += full[self.delay : self.delay + n]
         return y
 

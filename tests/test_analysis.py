@@ -134,3 +134,44 @@ def test_gain_of_wrong_shape_is_a_dimension_error():
 def test_unknown_criterion():
     with pytest.raises(SpecError, match="criterion: expected one of"):
         eta_range(lift(MARKOV, 5), criterion="fastest")
+
+
+def test_long_trial_certificate_bounds_the_dense_one():
+    # Frequency-response bound: ||I - eta H||_2 <= max_w |1 - eta G(w)| (Toeplitz section of the
+    # symbol), and the eigenvalues are exact. Reference: the dense lifted matrix at N = 150.
+    from optilc.analysis import long_trial_convergence
+
+    markov = np.concatenate([[0.0], 0.3 * 0.95 ** np.arange(400) * np.cos(0.2 * np.arange(400))])
+    lifted = lift(markov, 150)
+    for eta in (0.5, 2.0, 4.0):
+        M = np.eye(150) - eta * lifted.H
+        dense_sigma = np.linalg.norm(M, 2)
+        dense_rho = np.max(np.abs(np.linalg.eigvals(M)))
+        structured = long_trial_convergence(lifted, eta)
+        assert structured.iteration_matrix is None and structured.method == "frequency bound"
+        assert structured.spectral_radius == pytest.approx(dense_rho, abs=1e-6)
+        assert structured.max_singular_value >= dense_sigma * (1 - 1e-9)
+        # Long section of a decaying symbol: the bound is nearly attained (6 % at N = 150).
+        assert structured.max_singular_value == pytest.approx(dense_sigma, rel=0.1)
+
+
+def test_long_trial_certificate_needs_the_true_delay():
+    from optilc.analysis import long_trial_convergence
+
+    with pytest.raises(SpecError, match="learning.delay: the long-trial certificate needs"):
+        long_trial_convergence(lift(MARKOV, 20, delay=2), 1.0)
+
+
+def test_certify_switches_to_the_structured_path_for_long_trials(example_loop, monkeypatch):
+    from optilc import LearningProblem, PType, QFilter, ZeroPhaseLowPass, certify
+    from optilc import analysis
+
+    problem = LearningProblem(loop=example_loop, samples=60)
+    dense = certify(PType(eta=9.2), problem)
+    monkeypatch.setattr(analysis, "DENSE_LIMIT", 10)
+    long = certify(PType(eta=9.2), problem)
+    assert long.convergence.method == "frequency bound"
+    assert long.spectral_radius == pytest.approx(dense.spectral_radius, rel=1e-12)
+    assert long.max_singular_value >= dense.max_singular_value * (1 - 1e-9)
+    with pytest.raises(SpecError, match="task.samples: q_filter learning on a 59-sample window"):
+        certify(QFilter(q=ZeroPhaseLowPass(cutoff=0.5), gp=9.2), problem)

@@ -125,6 +125,7 @@ def _certificate_summary(certificate) -> dict:
         "asymptotic": c.asymptotic,
         "monotone": c.monotone,
         "domain": c.domain,
+        "method": c.method,
         "robust": certificate.robust,
         "plants": certificate.plants,
         "delay": certificate.delay,
@@ -229,13 +230,13 @@ def _certificate_section(design, certificate, figures) -> dict:
     rows = [
         ["spectral radius rho(M)", c.spectral_radius, "asymptotic convergence" if c.asymptotic else "NOT convergent"],
         ["max singular value ||M||_2", c.max_singular_value, "monotone" if c.monotone else "not proven monotone"],
-        ["transient peak max_k ||M^k||_2 (k <= 200)", c.transient_peak, None],
+        ["transient peak max_k ||M^k||_2 (k <= 200)", _finite(c.transient_peak), None],
         ["assumed delay d / relative degree m", f"{certificate.delay} / {certificate.relative_degree}", None],
         ["first Markov block h_d", _short_matrix(certificate.first_markov), None],
         ["admissible scalar eta (rho < 1)", _range_text(certificate.eta_range_asymptotic), None],
         ["admissible scalar eta (||.||_2 < 1)", _range_text(certificate.eta_range_monotone), None],
         ["deadbeat gain h_d^-1", _short_matrix(certificate.deadbeat_gain), None],
-        ["condition number of H", certificate.condition_number, None],
+        ["condition number of H", _finite(certificate.condition_number), None],
         ["plants covered", certificate.plants, "design model only" if certificate.robust is None else None],
     ]
     figs = [{"title": "Eigenvalues of the iteration matrix",
@@ -263,13 +264,13 @@ def _certificate_section(design, certificate, figures) -> dict:
 
 def _gain_sweep(design, certificate):
     """rho and ||.||_2 of I - eta H over a range of scalar eta (scalar P-type laws only)."""
-    from ..analysis import block_triangular_eigenvalues
+    from ..analysis import block_triangular_eigenvalues, is_long
     from ..ilc import LearningProblem
 
     if design.law.name != "p_type" or np.ndim(design.law.eta) != 0:
         return None
     lifted = LearningProblem(loop=design.loop, samples=design.t.size).lifted(certificate.delay)
-    if lifted.ny != lifted.nu:
+    if lifted.ny != lifted.nu or is_long(lifted):
         return None
     eta = float(design.law.eta)
     deadbeat = certificate.deadbeat_gain if isinstance(certificate.deadbeat_gain, float) else 0.0
@@ -285,6 +286,11 @@ def _gain_sweep(design, certificate):
     if deadbeat:
         marks["deadbeat"] = deadbeat
     return gains, {"spectral radius": np.array(rho), "max singular value": np.array(sigma)}, marks
+
+
+def _finite(value: float):
+    """A number for a table cell, or None (shown as a dash) when it was not computed."""
+    return value if np.isfinite(value) else None
 
 
 def _range_text(r) -> str:
