@@ -250,6 +250,8 @@ def transient_peak(M: np.ndarray, trials: int = TRANSIENT_TRIALS) -> float:
     power = np.eye(M.shape[0])
     for _ in range(trials):
         power = power @ M
+        if not np.all(np.isfinite(power)):
+            return float("inf")
         norm = float(np.linalg.norm(power, 2))
         peak = max(peak, norm)
         if norm < 1e-8 or not np.isfinite(norm):
@@ -596,10 +598,11 @@ def _predict_dense(lifted, linear, inside0, count):
     Q = np.eye(H.shape[1]) if linear.Q is None else linear.Q
     u = np.zeros(H.shape[1])
     norms = []
-    for _ in range(count):
-        e = inside0 - H @ u
-        norms.append(np.linalg.norm(e))
-        u = Q @ (u + A @ e)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(count):
+            e = inside0 - H @ u
+            norms.append(np.linalg.norm(e))
+            u = Q @ (u + A @ e)
     try:
         _, e_star = fixed_point(H, A, linear.Q, inside0)
         limit = np.linalg.norm(e_star)

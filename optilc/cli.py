@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from . import __version__
-from .errors import InfeasibleDesign, SolverFailure, SpecError
+from .errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
 
 __all__ = ["main"]
 
@@ -40,7 +40,10 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
     parser = _parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:  # --help, --version and usage errors: return argparse's code
+        return int(exit_.code or 0)
     if args.command is None:
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
@@ -48,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "validate":
             return _validate(args)
         return _design(args)
-    except SpecError as error:
+    except (SpecError, DimensionError) as error:
         _say(f"optilc: error: {error}")
         return EXIT_BAD_INPUT
     except (InfeasibleDesign, SolverFailure) as error:

@@ -7,6 +7,7 @@ expression values) happens here, with the key path of the offending entry.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -89,8 +90,26 @@ def build(spec) -> Design:
             disturbance.input, t=t, channels=plant.nu, path="task.disturbance.input", base_dir=base),
         noise_std=spec.verify.noise.output_std, seed=spec.verify.noise.seed)
     law = build_law(spec.learning, base_dir=base)
+    _check_law(law, loop, samples)
     return Design(spec=spec, loop=loop, actual_loop=actual_loop, law=law, t=t, reference=reference,
                   disturbances=disturbances)
+
+
+def _check_law(law: LearningLaw, loop: TwoDofLoop, samples: int) -> None:
+    """Initialise the law once on the design loop, so ``validate`` catches what ``design`` would."""
+    from .errors import DimensionError
+    from .ilc import LearningProblem
+
+    problem = LearningProblem(loop=loop, samples=samples)
+    if problem.relative_degree >= samples:
+        raise SpecError(f"expected more samples than the loop's relative degree "
+                        f"{problem.relative_degree}, got {samples}", path="task.samples")
+    try:
+        law.init(problem)
+    except DimensionError as error:
+        message = str(error)
+        raise (SpecError(message) if message.startswith("learning.") else
+               SpecError(message, path="learning")) from None
 
 
 def build_law(learning, *, base_dir: Path) -> LearningLaw:
@@ -117,7 +136,7 @@ def _plain_gain(gain):
 
 def signal_array(value, *, t: np.ndarray, channels: int, path: str, base_dir: Path) -> np.ndarray:
     """(N, channels) array of a spec signal: number, expression, CSV, or a list per channel."""
-    if isinstance(value, list):
+    if isinstance(value, (list, tuple)):
         if len(value) != channels:
             raise SpecError(f"expected {channels} signal(s), one per channel, got a list of {len(value)}",
                             path=path)
@@ -148,29 +167,33 @@ def _csv_path(source, *, base_dir: Path, path: str) -> Path:
 
 
 def _read_csv_column(source, *, samples: int, base_dir: Path, path: str) -> np.ndarray:
+    import csv
+
     file = _csv_path(source, base_dir=base_dir, path=path)
-    try:
-        table = np.genfromtxt(file, delimiter=",", names=isinstance(source.column, str) or None,
-                              skip_header=source.skip_header, dtype=float)
-    except ValueError as error:
-        raise SpecError(f"cannot read {file.name}: {error}", path=f"{path}.csv") from None
+    skip = source.skip_header
+    index = source.column
     if isinstance(source.column, str):
-        names = table.dtype.names or ()
-        if source.column not in names:
-            raise SpecError(f"expected one of the CSV header's columns {', '.join(names)}, got {source.column!r}",
-                            path=f"{path}.column")
-        column = np.asarray(table[source.column], dtype=float)
-    else:
-        table = np.atleast_2d(table.T).T if table.ndim == 1 else table
-        if not 0 <= source.column < table.shape[1]:
-            raise SpecError(f"expected a column index from 0 to {table.shape[1] - 1}, got {source.column}",
-                            path=f"{path}.column")
-        column = table[:, source.column]
-    column = np.atleast_1d(column)
+        with file.open(newline="", encoding="utf-8") as handle:
+            rows = list(csv.reader(handle))
+        header = [name.strip() for name in rows[skip]] if len(rows) > skip else []
+        if source.column not in header:
+            raise SpecError(f"expected one of the CSV header's columns {', '.join(header) or '(none)'}, "
+                            f"got {source.column!r}", path=f"{path}.column")
+        index, skip = header.index(source.column), skip + 1
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # an empty file: reported below
+            table = np.loadtxt(file, delimiter=",", skiprows=skip, ndmin=2)
+    except ValueError as error:
+        raise SpecError(f"expected numbers in {file.name}: {error}", path=f"{path}.csv") from None
+    if not 0 <= index < table.shape[1]:
+        raise SpecError(f"expected a column index from 0 to {table.shape[1] - 1}, got {index}",
+                        path=f"{path}.column")
+    column = table[:, index]
     if column.size != samples:
         raise SpecError(f"expected {samples} values (task.samples), got {column.size} in {file.name}", path=path)
     if not np.all(np.isfinite(column)):
-        raise SpecError(f"expected numbers, got an empty or non-numeric entry in {file.name}", path=path)
+        raise SpecError(f"expected finite numbers, got NaN or inf in {file.name}", path=path)
     return column
 
 

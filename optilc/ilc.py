@@ -15,7 +15,7 @@ from functools import cached_property
 import numpy as np
 
 from .errors import DimensionError, SpecError
-from .lifted import LiftedSystem, lift, markov_parameters, relative_degree
+from .lifted import LiftedSystem, markov_parameters, relative_degree
 from .sim import TrialRecord, TwoDofLoop, _as_signal
 
 __all__ = ["Disturbances", "History", "LearningProblem", "run"]
@@ -50,24 +50,30 @@ class LearningProblem:
         return self.loop.dt
 
     @cached_property
+    def _feedforward_system(self):
+        return self.loop.feedforward_system()
+
+    @cached_property
     def markov(self) -> np.ndarray:
         """(2N + order, ny, nu) Markov parameters of the design map u_ff -> y."""
-        system = self.loop.feedforward_system()
+        system = self._feedforward_system
         return markov_parameters(system, 2 * self.samples + system.nstates + 1)
 
-    @property
+    @cached_property
     def relative_degree(self) -> int:
         """True delay of the design map u_ff -> y (first non-zero Markov block)."""
-        return relative_degree(self.markov)
+        return relative_degree(self.markov, order=self._feedforward_system.nstates)
 
     def lifted(self, delay: int | None = None) -> LiftedSystem:
         """Lifted design model over the window ``n = N - d`` for assumed delay ``d`` (cached)."""
         used = self.relative_degree if delay is None else delay
         if used not in self._lifted:
-            lifted = lift(self.markov, self.samples - used, delay=used)
+            if used >= self.samples:
+                raise SpecError(f"expected a delay shorter than the trial ({self.samples} samples), "
+                                f"got {used}", path="learning.delay")
             self._lifted[used] = LiftedSystem(
-                markov=lifted.markov, samples=lifted.samples, delay=used,
-                relative_degree=lifted.relative_degree, dt=self.dt, source="design loop u_ff -> y")
+                markov=self.markov, samples=self.samples - used, delay=used,
+                relative_degree=self.relative_degree, dt=self.dt, source="design loop u_ff -> y")
         return self._lifted[used]
 
     def feedback_markov(self, count: int) -> np.ndarray:
@@ -210,7 +216,7 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
                                      input_disturbance=disturbances.input, noise=noise)
         records.append(record)
         if progress:
-            print(f"trial {k:3d}: error norm {np.linalg.norm(record.e):.4e}", file=sys.stderr)
+            print(f"optilc: trial {k:3d}: error norm {np.linalg.norm(record.e):.4e}", file=sys.stderr)
         if k < trials:
             u = law.update(workspace, u, record.e_measured, trial=record)
     t = loop.dt * np.arange(samples)

@@ -203,14 +203,24 @@ def _trim_leading(coefficients: np.ndarray) -> np.ndarray:
     return coefficients[keep[0] :]
 
 
-def relative_degree(markov: np.ndarray) -> int:
+def relative_degree(markov: np.ndarray, *, order: int | None = None) -> int:
     """Index of the first Markov block whose norm is not negligible.
+
+    Parameters
+    ----------
+    markov : (K, ny, nu) ndarray
+    order : int, optional
+        State dimension of the system the parameters come from. Only ``h_0 .. h_order`` are
+        then read (if those vanish, all do, by Cayley-Hamilton), so the growing Markov
+        parameters of an unstable system cannot make the early ones look negligible.
 
     Raises
     ------
     SpecError
         If every Markov block is zero.
     """
+    if order is not None:
+        markov = markov[: order + 1]
     norms = np.linalg.norm(markov.reshape(markov.shape[0], -1), axis=1)
     scale = norms.max(initial=0.0)
     if scale == 0.0:
@@ -250,8 +260,8 @@ def lift(system, samples: int, *, delay: int | None = None) -> LiftedSystem:
     if delay is not None and (isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0):
         raise SpecError(f"delay: expected a non-negative integer or None, got {delay!r}")
     samples = int(samples)
-    dt, source, markov = _markov_from(system, samples, delay)
-    degree = relative_degree(markov)
+    dt, source, markov, order = _markov_from(system, samples, delay)
+    degree = relative_degree(markov, order=order)
     used_delay = degree if delay is None else int(delay)
     if markov.shape[0] < used_delay + samples and source != "markov parameters":
         markov = markov_parameters(system, used_delay + samples)
@@ -274,7 +284,7 @@ def _markov_from(system, samples: int, delay: int | None):
         # Enough parameters to see the relative degree (at most the order) and fill H.
         count = max(order + 1, 1) + samples + (delay or 0)
         dt = None if system.dt is True else float(system.dt)
-        return dt, type(system).__name__, markov_parameters(system, count)
+        return dt, type(system).__name__, markov_parameters(system, count), order
     markov = np.asarray(system, dtype=float)
     if markov.ndim == 1:
         markov = markov[:, None, None]
@@ -285,7 +295,7 @@ def _markov_from(system, samples: int, delay: int | None):
         )
     if not np.all(np.isfinite(markov)):
         raise SpecError("Markov parameters: expected finite numbers, got NaN or inf")
-    return None, "markov parameters", markov
+    return None, "markov parameters", markov, None
 
 
 def _tf_order(system) -> int:

@@ -76,10 +76,11 @@ class TwoDofLoop:
     _trial_functions: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self):
+        if self.structure == "prefilter":
+            raise SpecError("the set-point pre-filter structure (prefilter) is not implemented yet; "
+                            "use structure: feedforward", path="structure")
         if self.structure not in STRUCTURES:
-            raise SpecError(
-                f"expected one of {', '.join(STRUCTURES)}, got {self.structure!r} (the prefilter "
-                "structure is not implemented yet)", path="structure")
+            raise SpecError(f"expected one of {', '.join(STRUCTURES)}, got {self.structure!r}", path="structure")
         k = self.feedback
         if k is not None:
             if (k.nu, k.ny) != (self.plant.ny, self.plant.nu):

@@ -4,7 +4,7 @@ The schema is written as pydantic models (frozen, unknown keys forbidden); :func
 every validation problem into one :class:`~optilc.errors.SpecError` whose lines each name the
 key path, what was expected and the value found, e.g.::
 
-    learning.eta: expected a number > 0, got -3
+    plant.dt: expected a number > 0.0, got -1.0
     plant.nmu: unknown key; did you mean 'num'? (valid keys: kind, num, den, dt, domain, method)
 
 Signals are text expressions of ``t`` and ``k`` checked by :mod:`optilc.expr` (never
@@ -20,7 +20,7 @@ from typing import Annotated, Any, Literal, Union
 
 import numpy as np
 from pydantic import (BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag,
-                      ValidationError, field_validator, model_validator)
+                      ValidationError, model_validator)
 from pydantic_core import PydanticCustomError
 
 from . import expr
@@ -78,7 +78,7 @@ def _polynomial(value: Any) -> tuple[float, ...]:
         unknown = set(value) - {"roots", "gain"}
         if unknown or "roots" not in value:
             raise PydanticCustomError(
-                "polynomial", "expected a coefficient list or {{roots: [...], gain: number}}")
+                "polynomial", "expected a coefficient list or {form}", {"form": "{roots: [...], gain: number}"})
         roots = value["roots"]
         if not isinstance(roots, (list, tuple)):
             raise PydanticCustomError("polynomial", "roots: expected a list of numbers")
@@ -94,8 +94,11 @@ def _polynomial(value: Any) -> tuple[float, ...]:
                 parsed.append(_number(root))
         from .plants.linear import from_roots
 
+        gain = _number(value.get("gain", 1.0))
+        if gain == 0:
+            raise PydanticCustomError("polynomial", "expected a non-zero gain")
         try:
-            return tuple(from_roots(parsed, gain=_number(value.get("gain", 1.0))))
+            return tuple(from_roots(parsed, gain=gain))
         except SpecError as error:
             raise PydanticCustomError("polynomial", str(error)) from None
     coefficients = _number_list(value)
@@ -112,24 +115,25 @@ Gain = Annotated[Union[float, tuple[tuple[float, ...], ...]], BeforeValidator(_g
 
 
 class SpecModel(BaseModel):
-    """Base of every spec section: frozen; an unknown key is an error with a suggestion."""
+    """Base of every spec section: frozen; an unknown key is an error with a suggestion.
+
+    Unknown keys are pydantic's own ``extra_forbidden`` errors, so every unknown key and every
+    other problem is reported together; :func:`_format_one` adds the closest valid key.
+    """
 
     model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
 
     @model_validator(mode="before")
     @classmethod
-    def _known_keys(cls, data: Any) -> Any:
+    def _mapping(cls, data: Any) -> Any:
         if not isinstance(data, dict):
             raise PydanticCustomError("mapping", "expected a mapping of keys to values")
-        valid = list(cls.model_fields)
-        for key in data:
-            if key not in cls.model_fields:
-                close = difflib.get_close_matches(str(key), valid, n=1, cutoff=0.5)
-                hint = f"did you mean {close[0]!r}? " if close else ""
-                raise PydanticCustomError(
-                    "unknown_key", "unknown key; {hint}valid keys: {valid}",
-                    {"key": str(key), "hint": hint, "valid": ", ".join(valid)})
         return data
+
+    @classmethod
+    def spec_keys(cls) -> list[str]:
+        """Keys a user may write in this section."""
+        return [name for name in cls.model_fields if name not in _PROVENANCE]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -155,10 +159,21 @@ def _signal(value: Any) -> Any:
     return _number(value)
 
 
-Signal = Annotated[Union[float, expr.Expression, CsvSignal], BeforeValidator(_signal)]
+def _signal_kind(value: Any) -> str:
+    if isinstance(value, expr.Expression):
+        return "expression"
+    return "csv" if isinstance(value, dict) else "number"
+
+
+Signal = Annotated[
+    Union[Annotated[float, Tag("number")], Annotated[expr.Expression, Tag("expression")],
+          Annotated[CsvSignal, Tag("csv")]],
+    Discriminator(_signal_kind),
+    BeforeValidator(_signal),
+]
 #: One signal, or one per channel (a list) for MIMO loops.
 Signals = Annotated[
-    Union[Annotated[Signal, Tag("signal")], Annotated[list[Signal], Tag("signal_list")]],
+    Union[Annotated[Signal, Tag("signal")], Annotated[tuple[Signal, ...], Tag("signal_list")]],
     Discriminator(lambda value: "signal_list" if isinstance(value, list) else "signal"),
 ]
 
@@ -263,7 +278,7 @@ LearningSpec = Annotated[Union[PTypeSpec, PreviousFeedbackSpec, QFilterSpec, Lif
 
 class NoiseSpec(SpecModel):
     output_std: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
-    seed: Integer = 0
+    seed: Annotated[int, Field(ge=0), BeforeValidator(_integer)] = 0
 
 
 class VerifySpec(SpecModel):
@@ -279,7 +294,8 @@ class DesignSpec(SpecModel):
     description: str = ""
     plant: LtiModel
     feedback: LtiModel | None = None
-    structure: Literal["feedforward"] = "feedforward"
+    # "prefilter" is accepted by the schema so that the loop can say it is not implemented yet.
+    structure: Literal["feedforward", "prefilter"] = "feedforward"
     task: TaskSpec
     learning: LearningSpec
     verify: VerifySpec = VerifySpec()
@@ -287,14 +303,6 @@ class DesignSpec(SpecModel):
     # Provenance, filled by load(): not spec keys.
     source_path: str = Field(default="<string>", exclude=True)
     sha256: str = Field(default="", exclude=True)
-
-    @field_validator("plant")
-    @classmethod
-    def _plant_needs_dt(cls, plant):
-        if plant.dt is None:
-            raise PydanticCustomError("dt", "expected the sample time dt (seconds) of the loop, "
-                                      "e.g. dt: 1.5; got none")
-        return plant
 
     @property
     def dt(self) -> float:
@@ -307,9 +315,35 @@ class DesignSpec(SpecModel):
         return Path(self.source_path).parent if self.source_path != "<string>" else Path.cwd()
 
 
-# Keys holding discriminated unions; pydantic inserts the tag into error locations after them.
-_TAGS = {"signal", "signal_list", "transfer_function", "state_space", "p_type", "previous_feedback", "q_filter", "lifted"}
 _PROVENANCE = {"source_path", "sha256"}
+
+
+def _tag_models() -> dict[str, type[SpecModel]]:
+    """Discriminator value -> section model (``transfer_function`` -> TransferFunctionModel)."""
+    tags = {}
+    for model in (TransferFunctionModel, StateSpaceModel, PTypeSpec, PreviousFeedbackSpec, QFilterSpec,
+                  LiftedSpec):
+        key = "kind" if "kind" in model.model_fields else "law"
+        (value,) = model.model_fields[key].annotation.__args__
+        tags[value] = model
+    return tags
+
+
+#: Discriminator values and the sections they select; pydantic puts the tag into error
+#: locations right after the key holding the union.
+_TAG_MODELS = _tag_models()
+_TAGS = set(_TAG_MODELS) | {"signal", "signal_list", "number", "expression", "csv"}
+#: Keys holding a discriminated union, with the discriminator key and its valid values.
+_UNION_KEYS = {
+    "plant": ("kind", ["transfer_function", "state_space"]),
+    "feedback": ("kind", ["transfer_function", "state_space"]),
+    "actual": ("kind", ["transfer_function", "state_space"]),
+    "learning": ("law", ["p_type", "previous_feedback", "q_filter", "lifted"]),
+}
+_SIGNAL_KEYS = {"reference", "output", "input"}
+#: Keys whose value is one nested section model.
+_SECTION_MODELS = {"task": TaskSpec, "disturbance": DisturbanceSpec, "verify": VerifySpec,
+                   "noise": NoiseSpec, "q_filter": QFilterOptions}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -326,23 +360,35 @@ def load(path: str | Path) -> DesignSpec:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise SpecError(f"no such spec file: {path}") from None
     except (OSError, UnicodeDecodeError) as error:
         raise SpecError(f"cannot read spec file {path}: {error}") from None
-    return loads(text, source_path=str(path))
+    return loads(text, source_path=str(path), sha256=hashlib.sha256(raw).hexdigest())
 
 
-def loads(text: str, *, source_path: str = "<string>") -> DesignSpec:
-    """Validate a spec given as YAML text (``source_path`` anchors relative CSV paths)."""
+def loads(text: str, *, source_path: str = "<string>", sha256: str | None = None) -> DesignSpec:
+    """Validate a spec given as YAML text.
+
+    Parameters
+    ----------
+    text : str
+        The YAML document.
+    source_path : str
+        Where it came from; relative CSV paths are read from its directory.
+    sha256 : str, optional
+        Hash to record (default: SHA-256 of ``text`` encoded as UTF-8; :func:`load` passes
+        the hash of the file's bytes).
+    """
     data = _parse_yaml(text, source_path)
     if not isinstance(data, dict):
         raise SpecError(f"{source_path}: expected a mapping of top-level keys (name, plant, task, "
                         f"learning, ...), got {type(data).__name__}")
     for key in _PROVENANCE & set(data):
         raise SpecError(f"unknown key {key!r}", path=key)
-    sha256 = hashlib.sha256(text.encode("utf-8")).hexdigest()
+    sha256 = sha256 or hashlib.sha256(text.encode("utf-8")).hexdigest()
     try:
         spec = DesignSpec.model_validate({**data, "source_path": source_path, "sha256": sha256})
     except ValidationError as error:
@@ -396,34 +442,59 @@ def _format_errors(error: ValidationError) -> str:
     return f"{len(unique)} problems in the spec:\n" + "\n".join(f"  {line}" for line in unique)
 
 
+def _is_tag(loc: tuple, index: int) -> bool:
+    """True when ``loc[index]`` is a union tag pydantic inserted, not a key of the spec."""
+    item = loc[index]
+    if not isinstance(item, str) or index == 0:
+        return False
+    previous = loc[index - 1]
+    if item in _TAGS and (previous in _UNION_KEYS or previous in _SIGNAL_KEYS or isinstance(previous, int)
+                          or previous in ("signal", "signal_list")):
+        return True
+    # Members of plain unions (a signal's float | Expression | CsvSignal) and pydantic's helpers.
+    return item.startswith(("function-", "is-instance[")) or item in ("float", "CsvSignal") or "[" in item
+
+
 def _location(loc: tuple) -> str:
     parts = []
-    for item in loc:
+    for index, item in enumerate(loc):
         if isinstance(item, int):
             parts.append(f"[{item}]")
-        elif item in _TAGS or item.startswith("function-") or "[" in item:
-            continue
-        else:
+        elif not _is_tag(loc, index):
             parts.append(("." if parts else "") + item)
     return "".join(parts) or "<top level>"
 
 
+def _section_model(loc: tuple) -> type[SpecModel] | None:
+    """The section model that holds the last key of ``loc`` (for unknown-key suggestions)."""
+    if len(loc) == 1:
+        return DesignSpec
+    parent = loc[-2]
+    if isinstance(parent, str) and _is_tag(loc, len(loc) - 2):
+        return CsvSignal if parent == "csv" else _TAG_MODELS.get(parent)
+    return _SECTION_MODELS.get(parent) if isinstance(parent, str) else None
+
+
 def _format_one(item: dict) -> str:
     kind, ctx, value = item["type"], item.get("ctx", {}), item.get("input")
-    path = _location(item["loc"])
+    loc = item["loc"]
+    path = _location(loc)
     if kind == "missing":
         return f"{path}: required key is missing"
     if kind in ("union_tag_not_found", "union_tag_invalid"):
-        key = ctx.get("discriminator", "kind").strip("'")
-        expected = ctx.get("expected_tags", "")
+        key, valid = _UNION_KEYS.get(loc[-1], ("kind", []))
         got = ctx.get("tag")
-        close = difflib.get_close_matches(str(got), [t.strip(" '") for t in expected.split(",")], n=1)
+        close = difflib.get_close_matches(str(got), valid, n=1) if got is not None else []
         hint = f"; did you mean {close[0]!r}?" if close else ""
         found = f"got {got!r}" if got is not None else "got none"
-        return f"{path}.{key}: expected one of {expected}, {found}{hint}"
-    if kind == "unknown_key":
-        key_path = ctx["key"] if path == "<top level>" else f"{path}.{ctx['key']}"
-        return f"{key_path}: {item['msg']}"
+        return f"{path}.{key}: expected one of {', '.join(map(repr, valid))}, {found}{hint}"
+    if kind == "extra_forbidden":
+        model = _section_model(loc)
+        valid = model.spec_keys() if model is not None else []
+        close = difflib.get_close_matches(str(loc[-1]), valid, n=1, cutoff=0.5)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        listing = f" (valid keys: {', '.join(valid)})" if valid else ""
+        return f"{path}: unknown key{hint}{listing}"
     if kind == "expression":
         return f"{path}: {item['msg']}"
     return f"{path}: {_expected(kind, ctx, item['msg'])}, got {_shown(value)}"
@@ -457,6 +528,9 @@ def _shown(value: Any) -> str:
 
 def _check_semantics(spec: DesignSpec) -> None:
     """Checks across keys that the schema cannot express (each names its key path)."""
+    if spec.plant.dt is None:
+        raise SpecError("expected the sample time of the loop in seconds (e.g. dt: 1.5), got none",
+                        path="plant.dt")
     if spec.feedback is not None and spec.feedback.dt is not None and abs(spec.feedback.dt - spec.dt) > 1e-12:
         raise SpecError(f"expected the plant's sample time {spec.dt:g} s or none, got {spec.feedback.dt:g}",
                         path="feedback.dt")

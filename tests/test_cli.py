@@ -292,11 +292,6 @@ def test_design_that_cannot_be_made_exits_1(tmp_path):
 LIFTED_2X2 = "{law: lifted, A: [[1, 0], [0, 1]], delay: 1}"
 
 
-@pytest.mark.xfail(reason="cli.main catches SpecError but not the DimensionError that "
-                          "LiftedMatrix.init raises for a learning.A of the wrong shape: "
-                          "'optilc design' prints a traceback and exits 1 instead of a one-paragraph "
-                          "message and exit 2",
-                   strict=True)
 def test_design_with_a_lifted_matrix_of_the_wrong_shape(tmp_path, capsys, monkeypatch):
     # In-process (the subprocess shows the same: a DimensionError traceback, exit code 1).
     monkeypatch.chdir(tmp_path)
@@ -307,10 +302,6 @@ def test_design_with_a_lifted_matrix_of_the_wrong_shape(tmp_path, capsys, monkey
     assert not (tmp_path / "OUT").exists()
 
 
-@pytest.mark.xfail(reason="design.build does not check what the law needs from the built loop "
-                          "(learning.A's shape, previous_feedback's controller), so 'optilc validate' "
-                          "accepts a spec that 'optilc design' then rejects",
-                   strict=True)
 @pytest.mark.parametrize("law, path", [
     (LIFTED_2X2, "learning.A"),
     ("{law: previous_feedback}", "learning.law"),
@@ -401,9 +392,6 @@ def test_main_design_returns_the_exit_codes(tmp_path, capsys, monkeypatch):
     assert not (tmp_path / "BAD").exists()
 
 
-@pytest.mark.xfail(reason="cli.main lets argparse raise SystemExit for --version, --help and usage "
-                          "errors instead of returning the exit code (DESIGN.md: main(argv=None) -> int)",
-                   strict=True)
 @pytest.mark.parametrize("args, code", [(["--version"], 0), (["--help"], 0), (["design"], 2), (["frobnicate"], 2)],
                          ids=["--version", "--help", "no spec", "unknown command"])
 def test_main_returns_argparse_codes(args, code, capsys):
@@ -424,7 +412,7 @@ def leftovers(out: Path) -> list[str]:
     """Report files and temporaries in out (empty when out does not exist)."""
     if not out.exists():
         return []
-    return sorted(p.name for p in out.iterdir() if p.name in REPORT_FILES or "tmp" in p.name)
+    return sorted(p.name for p in out.iterdir() if p.name in REPORT_FILES or p.name.startswith(".") or "tmp" in p.name)
 
 
 def raised_in_report_write(info) -> bool:
@@ -471,14 +459,11 @@ def test_failed_summary_keeps_the_old_report(short_spec, tmp_path, monkeypatch):
     assert sorted(p.name for p in out.iterdir()) == sorted(REPORT_FILES)
 
 
-@pytest.mark.xfail(reason="report.write records a temporary file only after write_text returns, so "
-                          "a write that fails part-way (disk full) leaves '.summary.json.<pid>.tmp' in OUT",
-                   strict=True)
 def test_failed_temporary_write_leaves_no_temporary(short_spec, tmp_path, monkeypatch):
     real_write_text = Path.write_text
 
     def disk_full(self, data, *args, **kwargs):
-        if self.name.endswith(".tmp") and "summary" in self.name:
+        if self.name.endswith(".new") and "summary" in self.name:
             real_write_text(self, data[: len(data) // 2], *args, **kwargs)
             raise OSError(28, "No space left on device")
         return real_write_text(self, data, *args, **kwargs)
@@ -489,11 +474,6 @@ def test_failed_temporary_write_leaves_no_temporary(short_spec, tmp_path, monkey
     assert leftovers(tmp_path / "OUT") == []
 
 
-@pytest.mark.xfail(reason="report.write moves report.html into place before summary.json: if the "
-                          "second rename fails (or the run is interrupted between them) OUT holds a "
-                          "report.html without its summary.json (with --force: a new report beside "
-                          "the old summary) - the half report the CLI contract rules out",
-                   strict=True)
 def test_failed_rename_leaves_no_half_report(short_spec, tmp_path, monkeypatch):
     real_replace = os.replace
     moved = []

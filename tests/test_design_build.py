@@ -167,17 +167,13 @@ def test_csv_of_the_wrong_length(tmp_path, path, placeholder, count):
     assert_wrong_length(tmp_path, path, placeholder, count)
 
 
-@pytest.mark.xfail(reason="design._read_csv_column: np.genfromtxt returns a 0-d array for a CSV with a "
-                          "single value, and table.shape[1] raises IndexError (a traceback from "
-                          "'optilc validate/design') instead of the SpecError 'expected 60 values'",
-                   strict=True)
 @pytest.mark.parametrize("path, placeholder", SIGNAL_KEYS.items(), ids=list(SIGNAL_KEYS))
 def test_csv_with_a_single_value(tmp_path, path, placeholder):
     assert_wrong_length(tmp_path, path, placeholder, 1)
 
 
 def test_empty_csv(tmp_path):
-    with pytest.warns(UserWarning), pytest.raises(SpecError, match=r"^task\.reference: expected 60 values "
+    with pytest.raises(SpecError, match=r"^task\.reference: expected 60 values "
                                                                     r"\(task\.samples\), got 0 in r\.csv"):
         build_file(tmp_path, edit((REFERENCE, "{csv: r.csv}")), files={"r.csv": ""})
 
@@ -205,14 +201,15 @@ def test_csv_column_index_out_of_range(tmp_path, column):
 
 
 def test_csv_with_an_unskipped_header(tmp_path):
-    with pytest.raises(SpecError, match=r"^task\.reference: expected numbers, got an empty or non-numeric "
-                                        r"entry in r\.csv"):
+    with pytest.raises(SpecError, match=r"^task\.reference\.csv: expected numbers in r\.csv: could not convert "
+                                        r"string 'r'"):
         build_file(tmp_path, edit((REFERENCE, "{csv: r.csv}")), files={"r.csv": csv_lines(VALUES[1:], header="r")})
 
 
 def test_csv_with_a_non_numeric_entry(tmp_path):
     content = csv_lines(VALUES).replace(repr(float(VALUES[7])), "oops", 1)
-    with pytest.raises(SpecError, match=r"^task\.reference: expected numbers, got an empty or non-numeric"):
+    with pytest.raises(SpecError, match=r"^task\.reference\.csv: expected numbers in r\.csv: could not convert "
+                                        r"string 'oops'"):
         build_file(tmp_path, edit((REFERENCE, "{csv: r.csv}")), files={"r.csv": content})
 
 
@@ -395,9 +392,8 @@ A_WINDOW = N - 1  # the window of a lifted law with delay 1
     ("{law: q_filter, q_filter: {cutoff: 0.3, order: 4}, gp: 5.0, gd: 1.0, delay: 1}", QFilter,
      {"gp": 5.0, "gd": 1.0, "delay": 1, "q_cutoff": 0.3, "q_order": 4}),
     ("{law: lifted, A: {csv: A.csv}, delay: 1}", LiftedMatrix, {"delay": 1, "shape": [A_WINDOW, A_WINDOW]}),
-    ("{law: lifted, A: [[0.5]]}", LiftedMatrix, {"delay": None, "shape": [1, 1]}),
 ], ids=["p_type", "p_type matrix", "previous_feedback", "previous_feedback defaults", "q_filter",
-        "lifted csv", "lifted inline"])
+        "lifted csv"])
 def test_law_for_each_learning_law(tmp_path, law, cls, parameters):
     np.savetxt(tmp_path / "A.csv", 0.1 * np.eye(A_WINDOW), delimiter=",")
     built = build_file(tmp_path, edit((LAW, law)))
@@ -425,21 +421,26 @@ def test_lifted_law_reads_the_csv_matrix(tmp_path):
 
 
 def test_lifted_law_csv_with_a_header_row(tmp_path):
-    content = "# learning matrix\n" + "\n".join(",".join(str(v) for v in row) for row in 0.2 * np.eye(3)) + "\n"
+    matrix = 0.2 * np.eye(A_WINDOW)
+    content = "# learning matrix\n" + "\n".join(",".join(str(v) for v in row) for row in matrix) + "\n"
     (tmp_path / "A.csv").write_text(content)
     built = build_file(tmp_path, edit((LAW, "{law: lifted, A: {csv: A.csv, skip_header: 1}}")))
-    np.testing.assert_array_equal(built.law.A, 0.2 * np.eye(3))
+    np.testing.assert_array_equal(built.law.A, matrix)
 
 
 @pytest.mark.parametrize("shape", [(2, 2), (A_WINDOW, N), (N, N)])
-def test_lifted_law_shape_is_checked_when_used(tmp_path, shape):
+def test_lifted_law_shape_is_checked_when_built(tmp_path, shape):
+    # design.build initialises the law once, so `optilc validate` catches the shape too.
     np.savetxt(tmp_path / "A.csv", np.ones(shape), delimiter=",")
-    built = build_file(tmp_path, edit((LAW, "{law: lifted, A: {csv: A.csv}, delay: 1}")))
-    problem = LearningProblem(loop=built.loop, samples=N)
     expected = re.escape(f"expected shape ({A_WINDOW}, {A_WINDOW})")
-    with pytest.raises(DimensionError, match=rf"^learning\.A: {expected} for a window of {A_WINDOW} samples "
-                                             rf"\(60 samples, delay 1\), got {re.escape(str(shape))}"):
-        built.law.init(problem)
+    with pytest.raises(SpecError, match=rf"^learning\.A: {expected} for a window of {A_WINDOW} samples "
+                                        rf"\(60 samples, delay 1\), got {re.escape(str(shape))}"):
+        build_file(tmp_path, edit((LAW, "{law: lifted, A: {csv: A.csv}, delay: 1}")))
+
+
+def test_inline_lifted_matrix_of_the_wrong_shape(tmp_path):
+    with pytest.raises(SpecError, match=r"^learning\.A: expected shape \(59, 59\)"):
+        build_file(tmp_path, edit((LAW, "{law: lifted, A: [[0.5]]}")))
 
 
 def test_lifted_law_missing_csv(tmp_path):
@@ -454,7 +455,6 @@ def test_lifted_law_non_numeric_csv(tmp_path):
 
 
 def test_previous_feedback_needs_a_feedback_controller(tmp_path):
-    built = build_file(tmp_path, edit((FEEDBACK, ""), (LAW, "{law: previous_feedback}")))
     with pytest.raises(SpecError, match=r"^learning\.law: previous-feedback learning needs a feedback "
                                         r"controller"):
-        built.law.init(LearningProblem(loop=built.loop, samples=N))
+        build_file(tmp_path, edit((FEEDBACK, ""), (LAW, "{law: previous_feedback}")))

@@ -90,5 +90,5 @@ def test_signal_shapes_are_checked(example_loop):
 
 
 def test_prefilter_structure_is_reported_unfinished(example_plant):
-    with pytest.raises(SpecError, match="prefilter structure is not implemented yet"):
+    with pytest.raises(SpecError, match=r"structure: the set-point pre-filter structure \(prefilter\) is not implemented yet"):
         TwoDofLoop(plant=example_plant, structure="prefilter")

@@ -109,10 +109,6 @@ def test_load_from_a_file_sets_source_path_and_hash(tmp_path):
     assert load(str(path)).source_path == str(path)
 
 
-@pytest.mark.xfail(reason="spec.load reads the file with Path.read_text (universal newlines), so "
-                          "the hash of a CRLF file is that of the LF-translated text, not of the "
-                          "file's bytes (report/html.py: 'hex digest of the spec file's bytes')",
-                   strict=True)
 def test_load_hashes_the_file_bytes_of_a_crlf_file(tmp_path):
     path = tmp_path / "crlf.yaml"
     path.write_bytes(TEXT.replace("\n", "\r\n").encode("utf-8"))
@@ -143,9 +139,6 @@ def test_coefficient_lists_are_immutable(example):
         example.plant.den[0] = 2.0  # tuples, not lists
 
 
-@pytest.mark.xfail(reason="spec.Signals stores a per-channel signal list as a mutable list, so "
-                          "a 'frozen' spec's task.reference can be changed after validation",
-                   strict=True)
 def test_signal_lists_are_immutable():
     spec = loads(edit((REFERENCE, '["sin(t)", "cos(t)"]')))
     with pytest.raises((AttributeError, TypeError)):
@@ -175,7 +168,7 @@ def test_signal_lists_are_immutable():
                                           r"got -0\.1"),
     ("name: example-5-1", "name: 'bad name!'", r"name: expected a name of letters, digits.*, got 'bad name!'"),
     ("structure:  feedforward", "structure:  sideways",
-     r"structure: expected one of 'feedforward', got 'sideways'"),
+     r"structure: expected one of 'feedforward' or 'prefilter', got 'sideways'"),
     ("num: [1.8]", "num: []", r"plant\.num: expected a non-empty list of numbers, got \[\]"),
     ("num: [1.8]", "num: [0]", r"plant\.num: expected at least one non-zero coefficient, got \[0\]"),
 ])
@@ -207,9 +200,6 @@ def test_unknown_key_without_a_close_match_lists_the_valid_keys():
     assert "kind, num, den, dt, domain, method" in message
 
 
-@pytest.mark.xfail(reason="spec.DesignSpec lists its provenance fields source_path and sha256 among "
-                          "the valid top-level keys, though loads() rejects them as unknown keys",
-                   strict=True)
 def test_valid_top_level_keys_exclude_provenance():
     message = spec_error(edit(("learning:   {", "lerning:   {")))
     assert "valid keys" in message
@@ -242,10 +232,6 @@ def test_unknown_choice_lists_valid_ones_and_suggests(old, new, path, valid, clo
     assert f"did you mean '{close}'?" in message
 
 
-@pytest.mark.xfail(reason="spec._format_one: a section without its discriminator (plant without "
-                          "'kind') says \"plant.kind: expected one of , got none\" - the valid "
-                          "kinds are missing (union_tag_not_found has no expected_tags in ctx)",
-                   strict=True)
 def test_missing_kind_lists_the_valid_kinds():
     message = spec_error(edit(("kind: transfer_function, num: [1.8]", "num: [1.8]")))
     assert message.startswith("plant.kind:"), message
@@ -267,25 +253,19 @@ def test_missing_required_key(text, path):
     assert re.search(rf"(^|\s){re.escape(path)}: required key is missing", message), message
 
 
-@pytest.mark.xfail(reason="spec.DesignSpec._plant_needs_dt: a plant without dt is reported at "
-                          "'plant' (not 'plant.dt') and the message says 'got none, got {...}'",
-                   strict=True)
 def test_missing_plant_dt_names_plant_dt():
     message = spec_error(edit((", dt: 1.5}", "}")))
     assert message.startswith("plant.dt: expected the sample time"), message
     assert message.count("got") == 1, message
 
 
-@pytest.mark.xfail(reason="spec._location drops every location part that equals a union tag "
-                          "name, and 'q_filter' is both the law's tag and its options key: the path "
-                          "comes out as 'learning.cutoff' instead of 'learning.q_filter.cutoff'",
-                   strict=True)
 @pytest.mark.parametrize("law, pattern", [
     ("{law: q_filter, q_filter: {cutoff: 1.0}, gp: 1}", r"^learning\.q_filter\.cutoff: expected a number < 1"),
     ("{law: q_filter, q_filter: {cutoff: 0.2, order: 11}, gp: 1}",
      r"^learning\.q_filter\.order: expected a number <= 10, got 11"),
-    ("{law: q_filter, q_filter: {cutof: 0.2}, gp: 1}", r"^learning\.q_filter\.cutof: unknown key; did you mean "
-                                                      r"'cutoff'\?"),
+    # The misspelt key also leaves cutoff missing: both problems are listed.
+    ("{law: q_filter, q_filter: {cutof: 0.2}, gp: 1}", r"(?m)^  learning\.q_filter\.cutof: unknown key; did you "
+                                                      r"mean 'cutoff'\?"),
 ], ids=["cutoff", "order", "unknown key"])
 def test_q_filter_options_name_their_path(law, pattern):
     with pytest.raises(SpecError, match=pattern):
@@ -465,10 +445,6 @@ def test_every_problem_is_listed():
         assert sum(bool(re.search(pattern, line)) for line in lines[1:]) == 1, (pattern, message)
 
 
-@pytest.mark.xfail(reason="spec.SpecModel._known_keys raises at the first unknown key of a section, "
-                          "so a second unknown key and every other problem in that section and "
-                          "below it (here: plant.dt, all of the top level) go unreported",
-                   strict=True)
 @pytest.mark.parametrize("replacements, expected", [
     ((("num: [1.8]", "nmu: [1.8]"), ("dt: 1.5", "dt: -1")), ["plant.nmu", "plant.dt"]),
     ((("num: [1.8]", "nmu: [1.8], foo: 1"),), ["plant.nmu", "plant.foo"]),

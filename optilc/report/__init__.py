@@ -39,6 +39,11 @@ def check_output(out_dir: str | Path, *, force: bool) -> None:
 def write(model: ReportModel, out_dir: str | Path, *, force: bool = False) -> list[Path]:
     """Render and write ``report.html`` and ``summary.json`` into ``out_dir``.
 
+    Both files are rendered in memory and written to temporary names first. Existing report
+    files (``force=True``) are moved aside, the new ones moved in, and the old ones deleted; if
+    anything fails on the way the old files are put back and the temporaries removed, so the
+    directory holds either the old pair or the new pair. Other files in ``out_dir`` are kept.
+
     Returns
     -------
     list of Path
@@ -53,16 +58,29 @@ def write(model: ReportModel, out_dir: str | Path, *, force: bool = False) -> li
         "summary.json": json.dumps(model.summary, indent=2, allow_nan=False) + "\n",
     }
     out_dir.mkdir(parents=True, exist_ok=True)
-    temporary = {}
+    tag = f"{os.getpid()}"
+    staged = {name: out_dir / f".{name}.{tag}.new" for name in OUTPUT_FILES}
+    backups = {name: out_dir / f".{name}.{tag}.old" for name in OUTPUT_FILES}
+    moved_aside, moved_in = [], []
     try:
-        for name, text in contents.items():
-            path = out_dir / f".{name}.{os.getpid()}.tmp"
-            path.write_text(text, encoding="utf-8")
-            temporary[name] = path
-        for name, path in temporary.items():
-            os.replace(path, out_dir / name)
+        for name, path in staged.items():
+            path.write_text(contents[name], encoding="utf-8")
+        for name in OUTPUT_FILES:
+            if (out_dir / name).exists():
+                os.replace(out_dir / name, backups[name])
+                moved_aside.append(name)
+        for name in OUTPUT_FILES:
+            os.replace(staged[name], out_dir / name)
+            moved_in.append(name)
+    except BaseException:
+        for name in moved_in:
+            (out_dir / name).unlink(missing_ok=True)
+        for name in moved_aside:
+            os.replace(backups[name], out_dir / name)
+        raise
     finally:
-        for path in temporary.values():
-            if path.exists():
-                path.unlink()
+        for path in staged.values():
+            path.unlink(missing_ok=True)
+    for name in moved_aside:
+        backups[name].unlink(missing_ok=True)
     return [out_dir / name for name in OUTPUT_FILES]
