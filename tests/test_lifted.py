@@ -98,3 +98,12 @@ def test_bad_arguments(kwargs, match):
 def test_all_zero_markov_parameters():
     with pytest.raises(SpecError, match="all Markov parameters are zero"):
         lift(np.zeros(4), 3)
+
+
+def test_relative_degree_of_an_unstable_system_is_read_from_its_first_parameters():
+    # Pole at z = 3: h_k = 3^(k-1) grows past 1e10 h_1 within the lifted window; the early,
+    # small but exact h_1 must still count (Cayley-Hamilton: only h_0 .. h_n decide).
+    system = control.ss([[3.0]], [[1.0]], [[1.0]], [[0.0]], 1.0)
+    lifted = lift(system, 40)
+    assert lifted.relative_degree == 1
+    np.testing.assert_allclose(lifted.markov[1:6, 0, 0], 3.0 ** np.arange(5), rtol=1e-15)
