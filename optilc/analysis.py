@@ -25,6 +25,7 @@ __all__ = [
     "eta_range",
     "expand_gain",
     "fixed_point",
+    "parameter_iteration",
 ]
 
 #: Number of trials over which the transient peak max_k ||M^k||_2 is searched.
@@ -390,6 +391,86 @@ def fixed_point(H: np.ndarray, A: np.ndarray, Q: np.ndarray | None, initial_erro
 # ---------------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
+class ParameterIteration:
+    """The iteration of a parameterised feed-forward in its parameters (ILC-NOTES 5.4.3).
+
+    ``theta_{k+1} = M theta_k + c`` with ``M = L [Q (I - A H) Psi_w ; Psi_t]`` and
+    ``c = L [Q A e_0 ; 0]``, where ``L = (Psi'Psi + lam I)^{-1} Psi'`` (``Psi^+`` when
+    ``lam = 0``), ``Psi_w`` the window rows of Psi and ``Psi_t`` the last ``d`` rows. With
+    ``Q = I`` this is ``M = I - Psi^+ A H Psi``.
+
+    Attributes
+    ----------
+    convergence : Convergence
+        Spectral radius and largest singular value of M (p x p; ``domain = "parameters"``).
+    fit_operator : (p, N) ndarray
+        L, the least-squares operator.
+    input_gain : (p, n) ndarray
+        ``L_w Q A`` (L's window columns times Q A): ``c = input_gain @ e_0``.
+    basis_rank, basis_columns : int
+    basis_condition_number : float
+        2-norm condition number of Psi (inf when rank-deficient).
+    """
+
+    convergence: Convergence
+    fit_operator: np.ndarray
+    input_gain: np.ndarray
+    basis_rank: int
+    basis_columns: int
+    basis_condition_number: float
+
+    def fixed_point(self, H: np.ndarray, Psi_window: np.ndarray, initial_error: np.ndarray):
+        """``(theta*, e*)`` of the iteration started at theta = 0 from the window error e_0.
+
+        Returns
+        -------
+        theta_star : (p,) ndarray
+        error_star : (n,) ndarray
+            ``e_0 - H Psi_w theta*``.
+        """
+        M = self.convergence.iteration_matrix
+        theta = np.linalg.solve(np.eye(M.shape[0]) - M, self.input_gain @ initial_error)
+        return theta, initial_error - H @ (Psi_window @ theta)
+
+
+def parameter_iteration(law, problem) -> ParameterIteration:
+    """Lifted analysis of a parameterised law's unconstrained parameter iteration.
+
+    Parameters
+    ----------
+    law : optilc.laws.Parameterised
+    problem : LearningProblem
+
+    Returns
+    -------
+    ParameterIteration
+    """
+    linear = law.linear_model(problem)
+    lifted = linear.lifted
+    H, n = lifted.H, lifted.samples
+    Psi = law.Psi
+    p = Psi.shape[1]
+    A = expand_gain(linear.A, rows=H.shape[1], cols=H.shape[0], block=(lifted.nu, lifted.ny))
+    Q = np.eye(n) if linear.Q is None else linear.Q
+    if law.regularisation > 0:
+        L = np.linalg.solve(Psi.T @ Psi + law.regularisation * np.eye(p), Psi.T)
+    else:
+        L = np.linalg.pinv(Psi)
+    Psi_w, Psi_t = Psi[:n], Psi[n:]
+    M = L[:, :n] @ (Q @ (np.eye(n) - A @ H) @ Psi_w) + L[:, n:] @ Psi_t
+    eigenvalues = np.linalg.eigvals(M)
+    singular = np.linalg.svd(Psi, compute_uv=False)
+    rank = int(np.linalg.matrix_rank(Psi))
+    return ParameterIteration(
+        convergence=Convergence(iteration_matrix=M, eigenvalues=eigenvalues,
+                                spectral_radius=float(np.max(np.abs(eigenvalues))),
+                                max_singular_value=float(np.linalg.norm(M, 2)),
+                                transient_peak=transient_peak(M), domain="parameters"),
+        fit_operator=L, input_gain=L[:, :n] @ Q @ A, basis_rank=rank, basis_columns=p,
+        basis_condition_number=float(singular[0] / singular[-1]) if rank == p else float("inf"))
+
+
+@dataclass(frozen=True)
 class Certificate:
     """What is proven about a linear law on its design model, recomputed from the lifted model.
 
@@ -434,6 +515,7 @@ class Certificate:
     robust: bool | None
     plants: int
     statement: str
+    parameter_iteration: ParameterIteration | None = None
 
     @property
     def spectral_radius(self) -> float:
@@ -465,6 +547,8 @@ def certify(law, problem) -> Certificate:
         deadbeat = deadbeat_gain(lifted)
     except SpecError:
         deadbeat = None
+    if getattr(law, "name", "") == "parameterised":
+        return _parameterised_certificate(law, problem, linear, deadbeat)
     if is_long(lifted):
         return _long_certificate(law, linear, deadbeat)
     result = convergence(lifted, linear.A, Q=linear.Q)
@@ -483,6 +567,32 @@ def certify(law, problem) -> Certificate:
         plants=1,
         statement=_statement(result, lifted),
     )
+
+
+def _parameterised_certificate(law, problem, linear, deadbeat) -> Certificate:
+    lifted = linear.lifted
+    if is_long(lifted):
+        raise SpecError(f"the parameterised law's certificate uses the dense lifted model, limited to "
+                        f"{DENSE_LIMIT} samples x channels; got a {lifted.samples}-sample window",
+                        path="task.samples")
+    iteration = parameter_iteration(law, problem)
+    result = iteration.convergence
+    statement = (
+        f"On the design model (one plant, assumed delay {lifted.delay}, {lifted.samples}-sample window), "
+        f"the unconstrained parameter iteration theta_(k+1) = M theta_k + c of the "
+        f"{iteration.basis_columns}-parameter feed-forward has spectral radius {result.spectral_radius:.4g} "
+        f"and ||M||_2 = {result.max_singular_value:.4g}: the parameters "
+        + ("converge (rho < 1)" if result.asymptotic else "do NOT converge (rho >= 1)")
+        + ", to the fixed point whose error is the limit the basis allows with this target law. "
+        "Bounds on theta, u_ff or its rate are not covered by this linear analysis. "
+        "No plant-model mismatch is covered by this certificate.")
+    return Certificate(
+        law=law.name, convergence=result, delay=lifted.delay, relative_degree=lifted.relative_degree,
+        window=lifted.samples, first_markov=lifted.first_markov,
+        eta_range_asymptotic=eta_range(lifted) if lifted.ny == lifted.nu else None,
+        eta_range_monotone=eta_range(lifted, criterion="singular_value") if lifted.ny == lifted.nu else None,
+        deadbeat_gain=deadbeat, condition_number=condition_number(lifted), robust=None, plants=1,
+        statement=statement, parameter_iteration=iteration)
 
 
 def _long_certificate(law, linear, deadbeat) -> Certificate:
@@ -570,7 +680,10 @@ def assess(history, law, problem) -> Assessment:
     e0 = history.trials[0].e
     before = np.linalg.norm(e0[:d])
     inside0 = e0[d:d + n]
-    if is_long(lifted):
+    if getattr(law, "name", "") == "parameterised":
+        predicted, limit = _predict_parameterised(law, problem, lifted, inside0.reshape(-1),
+                                                  len(history.trials))
+    elif is_long(lifted):
         predicted, limit = _predict_long(lifted, linear.A, inside0, len(history.trials))
     else:
         predicted, limit = _predict_dense(lifted, linear, inside0.reshape(-1), len(history.trials))
@@ -606,6 +719,25 @@ def _predict_dense(lifted, linear, inside0, count):
     try:
         _, e_star = fixed_point(H, A, linear.Q, inside0)
         limit = np.linalg.norm(e_star)
+    except np.linalg.LinAlgError:
+        limit = float("nan")
+    return np.asarray(norms), limit
+
+
+def _predict_parameterised(law, problem, lifted, inside0, count):
+    """Error norms of the unconstrained parameter iteration, and of its fixed point."""
+    iteration = parameter_iteration(law, problem)
+    H, Psi_w = lifted.H, law.Psi[:lifted.samples]
+    M, c = iteration.convergence.iteration_matrix, iteration.input_gain @ inside0
+    theta = np.zeros(M.shape[0])
+    norms = []
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(count):
+            norms.append(np.linalg.norm(inside0 - H @ (Psi_w @ theta)))
+            theta = M @ theta + c
+    try:
+        _, error_star = iteration.fixed_point(H, Psi_w, inside0)
+        limit = np.linalg.norm(error_star)
     except np.linalg.LinAlgError:
         limit = float("nan")
     return np.asarray(norms), limit

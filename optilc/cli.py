@@ -86,6 +86,10 @@ def _design(args) -> int:
     certificate = analysis.certify(built.law, problem)
     progress(f"certificate: spectral radius {certificate.spectral_radius:.4g}, max singular value "
              f"{certificate.max_singular_value:.4g}")
+    iteration = certificate.parameter_iteration
+    if iteration is not None and iteration.basis_rank < iteration.basis_columns:
+        progress(f"warning: the basis Psi is rank-deficient (rank {iteration.basis_rank} of "
+                 f"{iteration.basis_columns} columns); theta is not unique")
     if not certificate.convergence.asymptotic:
         progress("warning: the certificate does not prove convergence; the trials show what happens")
     runs = []
@@ -98,10 +102,26 @@ def _design(args) -> int:
         runs.append(report.model.Verification(label=label, history=history, assessment=assessment))
         progress(f"{label}: error 2-norm {history.error_norm[0]:.4g} -> {history.error_norm[-1]:.4g} "
                  f"over {built.trials} trials")
-    model = report.build(built, certificate, runs)
+    studies = _generalisation(loaded, built, runs[0].history, progress)
+    model = report.build(built, certificate, runs, generalisation=studies)
     written = report.write(model, out_dir, force=args.force)
     progress(f"wrote {', '.join(str(p) for p in written)} in {time.perf_counter() - started:.2f} s")
     return EXIT_OK
+
+
+def _generalisation(loaded, built, history, progress) -> tuple:
+    """The learned parameters applied to the tasks of verify.generalisation (parameterised laws)."""
+    study = loaded.verify.generalisation
+    if study is None:
+        return ()
+    from . import studies
+
+    results = studies.generalisation(loaded, history.params[-1]["theta"], scales=study.scales or (),
+                                     variables=study.variables)
+    for result in results:
+        progress(f"generalisation, {result.label}: error 2-norm {result.error_norm:.4g} "
+                 f"(without feed-forward {result.baseline_error_norm:.4g})")
+    return results
 
 
 if __name__ == "__main__":  # pragma: no cover

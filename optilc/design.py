@@ -53,8 +53,16 @@ class Design:
         return self.spec.verify.trials
 
 
-def build(spec) -> Design:
+def build(spec, *, variables: dict[str, float] | None = None, reference_scale: float = 1.0) -> Design:
     """Build plants, loop, law and signals of a validated :class:`~optilc.spec.DesignSpec`.
+
+    Parameters
+    ----------
+    spec : DesignSpec
+    variables : dict of str to float, optional
+        Task-variable values replacing some of ``task.variables`` (generalisation studies).
+    reference_scale : float
+        Factor on the reference (generalisation studies; 1 for the design itself).
 
     Raises
     ------
@@ -62,9 +70,14 @@ def build(spec) -> Design:
         With the key path, for anything that only shows once the parts are built.
     """
     dt = spec.dt
-    plant = plants.build(spec.plant, dt=dt, path="plant", default_domain="continuous")
+    values = {**spec.task.variables, **(variables or {})}
+    unknown = set(variables or {}) - set(spec.task.variables)
+    if unknown:
+        raise SpecError(f"expected variables declared in task.variables ({', '.join(spec.task.variables) or 'none'}), "
+                        f"got {', '.join(sorted(unknown))}", path="verify.generalisation.variables")
+    plant = plants.build(spec.plant, dt=dt, path="plant", default_domain="continuous", variables=values)
     feedback = (None if spec.feedback is None else
-                plants.build(spec.feedback, dt=dt, path="feedback", default_domain="discrete"))
+                plants.build(spec.feedback, dt=dt, path="feedback", default_domain="discrete", variables=values))
     try:
         loop = TwoDofLoop(plant=plant, feedback=feedback, structure=spec.structure)
     except SpecError:
@@ -73,7 +86,8 @@ def build(spec) -> Design:
         raise SpecError(str(error), path="feedback") from None
     actual_loop = None
     if spec.verify.actual is not None:
-        actual = plants.build(spec.verify.actual, dt=dt, path="verify.actual", default_domain="continuous")
+        actual = plants.build(spec.verify.actual, dt=dt, path="verify.actual", default_domain="continuous",
+                              variables=values)
         if (actual.nu, actual.ny) != (plant.nu, plant.ny):
             raise SpecError(f"expected a plant with {plant.nu} input(s) and {plant.ny} output(s) like "
                             f"the design model, got {actual.nu} and {actual.ny}", path="verify.actual")
@@ -81,7 +95,8 @@ def build(spec) -> Design:
     samples = spec.task.samples
     t = dt * np.arange(samples)
     base = spec.base_dir
-    reference = signal_array(spec.task.reference, t=t, channels=plant.ny, path="task.reference", base_dir=base)
+    reference = reference_scale * signal_array(spec.task.reference, t=t, channels=plant.ny, path="task.reference",
+                                               base_dir=base)
     disturbance = spec.task.disturbance
     disturbances = Disturbances(
         output=None if disturbance.output is None else signal_array(
@@ -89,7 +104,7 @@ def build(spec) -> Design:
         input=None if disturbance.input is None else signal_array(
             disturbance.input, t=t, channels=plant.nu, path="task.disturbance.input", base_dir=base),
         noise_std=spec.verify.noise.output_std, seed=spec.verify.noise.seed)
-    law = build_law(spec.learning, base_dir=base)
+    law = build_law(spec.learning, base_dir=base, t=t, dt=dt, reference=reference, variables=values)
     _check_law(law, loop, samples)
     return Design(spec=spec, loop=loop, actual_loop=actual_loop, law=law, t=t, reference=reference,
                   disturbances=disturbances)
@@ -112,8 +127,16 @@ def _check_law(law: LearningLaw, loop: TwoDofLoop, samples: int) -> None:
                SpecError(message, path="learning")) from None
 
 
-def build_law(learning, *, base_dir: Path) -> LearningLaw:
-    """The learning law a ``learning:`` section names."""
+def build_law(learning, *, base_dir: Path, t: np.ndarray | None = None, dt: float | None = None,
+              reference: np.ndarray | None = None, variables: dict[str, float] | None = None) -> LearningLaw:
+    """The learning law a ``learning:`` section names.
+
+    ``t``, ``dt``, ``reference`` (N, ny) and ``variables`` are the task the basis regressors of a
+    parameterised law are built on (unused by the other laws).
+    """
+    if learning.law == "parameterised":
+        return _parameterised_law(learning, base_dir=base_dir, t=t, dt=dt, reference=reference,
+                                  variables=variables or {})
     if learning.law == "p_type":
         return PType(eta=_plain_gain(learning.eta), delay=learning.delay)
     if learning.law == "previous_feedback":
@@ -128,6 +151,77 @@ def build_law(learning, *, base_dir: Path) -> LearningLaw:
             A = _read_csv_matrix(learning.A, base_dir=base_dir, path="learning.A")
         return LiftedMatrix(A=A, delay=learning.delay)
     raise SpecError(f"unknown law {learning.law!r}", path="learning.law")
+
+
+def _parameterised_law(learning, *, base_dir, t, dt, reference, variables) -> LearningLaw:
+    from . import basis
+    from .laws.parameterised import Parameterised
+    from .synthesis.least_squares import FitBounds
+
+    target = build_law(learning.target, base_dir=base_dir)
+    regressors = tuple(_regressor(entry, path=f"learning.basis[{i}]") for i, entry in enumerate(learning.basis))
+    context = basis.BasisContext(t=t, dt=dt, reference=reference[:, 0], variables=dict(variables))
+    for index, regressor in enumerate(regressors):
+        try:
+            basis.basis_matrix([regressor], context)
+        except SpecError as error:
+            raise SpecError(error.message, path=error.path or f"learning.basis[{index}]") from None
+    bounds = None
+    if learning.bounds is not None:
+        b = learning.bounds
+        bounds = FitBounds(
+            theta_lower=_bound(b.theta.lower if b.theta else None, len(basis.basis_names(list(regressors), context))),
+            theta_upper=_bound(b.theta.upper if b.theta else None, len(basis.basis_names(list(regressors), context))),
+            u_lower=None if b.u is None else _plain_bound(b.u.lower),
+            u_upper=None if b.u is None else _plain_bound(b.u.upper),
+            rate_max=b.rate, dt=dt)
+    return Parameterised(target=target, regressors=regressors, context=context, bounds=bounds,
+                         regularisation=learning.regularisation)
+
+
+def _bound(value, size: int):
+    if value is None:
+        return None
+    array = np.broadcast_to(np.asarray(value, dtype=float), (size,)) if np.ndim(value) == 0 else np.asarray(value)
+    if array.shape != (size,):
+        raise SpecError(f"expected one bound per basis column ({size}), got {array.size}",
+                        path="learning.bounds.theta")
+    return np.array(array, dtype=float)
+
+
+def _plain_bound(value):
+    return None if value is None else np.asarray(value, dtype=float)
+
+
+#: Spec regressor kind -> (basis class name, spec field -> constructor keyword).
+_REGRESSORS = {
+    "constant": ("Constant", {}),
+    "polynomial": ("Polynomial", {"degree": "degree", "include_constant": "include_constant"}),
+    "exponential": ("Exponential", {"rate": "rate"}),
+    "power_exponential": ("PowerExponential", {"power": "power", "rate": "rate"}),
+    "gaussian": ("Gaussian", {"centres": "centres", "width": "width"}),
+    "bspline": ("BSpline", {"knots": "knots", "degree": "degree"}),
+    "fourier": ("Fourier", {"frequencies": "frequencies"}),
+    "reference": ("Reference", {"derivative": "derivative"}),
+    "expression": ("UserExpression", {"expression": "text"}),
+    "filter": ("FilterRegressor", {"poles": "poles", "numerator_order": "numerator_order"}),
+}
+
+
+def _regressor(entry, *, path: str):
+    from . import basis
+
+    class_name, fields = _REGRESSORS[entry.kind]
+    arguments = {keyword: getattr(entry, field) for field, keyword in fields.items()}
+    try:
+        if entry.kind == "filter":
+            arguments["poles"] = tuple(complex(p.replace(" ", "")) if isinstance(p, str) else p
+                                       for p in entry.poles)
+        return getattr(basis, class_name)(**arguments, scale_by=entry.scale_by)
+    except SpecError as error:
+        raise SpecError(error.message, path=path) from None
+    except ValueError as error:
+        raise SpecError(str(error), path=path) from None
 
 
 def _plain_gain(gain):

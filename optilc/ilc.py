@@ -120,6 +120,9 @@ class History:
         Name of the learning law.
     actual : bool
         True when the trials ran on a plant other than the design model.
+    params : tuple of (dict or None)
+        ``params[k]``: what the law had learned for trial k beyond u_ff (e.g. ``theta`` of a
+        parameterised feed-forward), from ``law.state``; None for laws without such state.
     """
 
     t: np.ndarray
@@ -127,6 +130,7 @@ class History:
     trials: tuple[TrialRecord, ...]
     law: str
     actual: bool = False
+    params: tuple = ()
 
     def stack(self, name: str) -> np.ndarray:
         """(trials+1, N, channels) array of one signal (``y``, ``e``, ``u_ff``, ``u_fb``, ...)."""
@@ -208,8 +212,9 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
     workspace = law.init(LearningProblem(loop=loop, samples=samples))
     u = np.zeros((samples, loop.nu)) if u0 is None else _as_signal(u0, samples, loop.nu, "u0").copy()
     rng = np.random.default_rng(disturbances.seed)
-    records = []
+    records, params = [], []
     for k in range(trials + 1):
+        params.append(law.state(workspace) if hasattr(law, "state") else None)
         noise = (disturbances.noise_std * rng.standard_normal((samples, loop.ny))
                  if disturbances.noise_std > 0 else None)
         record = plant_loop.simulate(u, reference, output_disturbance=disturbances.output,
@@ -221,4 +226,4 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
             u = law.update(workspace, u, record.e_measured, trial=record)
     t = loop.dt * np.arange(samples)
     return History(t=t, reference=reference, trials=tuple(records), law=law.name,
-                   actual=actual is not None)
+                   actual=actual is not None, params=tuple(params))

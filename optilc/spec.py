@@ -101,15 +101,28 @@ def _polynomial(value: Any) -> tuple[float, ...]:
             return tuple(from_roots(parsed, gain=gain))
         except SpecError as error:
             raise PydanticCustomError("polynomial", str(error)) from None
-    coefficients = _number_list(value)
-    if not any(coefficients):
+    if not isinstance(value, (list, tuple)) or not value:
+        raise PydanticCustomError("polynomial", "expected a non-empty list of coefficients or {form}",
+                                  {"form": "{roots: [...], gain: number}"})
+    coefficients = tuple(_coefficient(v) for v in value)
+    if not any(isinstance(c, str) or c != 0 for c in coefficients):
         raise PydanticCustomError("polynomial", "expected at least one non-zero coefficient")
     return coefficients
 
 
+def _coefficient(value: Any) -> float | str:
+    """A number, or text: an expression of the task variables, checked when the plant is built."""
+    if isinstance(value, str):
+        if not value.strip():
+            raise PydanticCustomError("polynomial", "expected a number or an expression of task variables")
+        return value
+    return _number(value)
+
+
 Number = Annotated[float, BeforeValidator(_number)]
 Integer = Annotated[int, BeforeValidator(_integer)]
-Polynomial = Annotated[tuple[float, ...], BeforeValidator(_polynomial)]
+#: Coefficients highest power first; an entry may be text, an expression of task.variables.
+Polynomial = Annotated[tuple[Union[float, str], ...], BeforeValidator(_polynomial)]
 Matrix = Annotated[tuple[tuple[float, ...], ...], BeforeValidator(_matrix)]
 Gain = Annotated[Union[float, tuple[tuple[float, ...], ...]], BeforeValidator(_gain)]
 
@@ -224,10 +237,29 @@ class DisturbanceSpec(SpecModel):
     input: Signals | None = None
 
 
+def _variables(value: Any) -> dict[str, float]:
+    if not isinstance(value, dict):
+        raise PydanticCustomError("variables", "expected a mapping of variable names to numbers, e.g. {{mass: 1.0}}")
+    out = {}
+    for name, number in value.items():
+        if not isinstance(name, str) or not name.isidentifier() or name in ("t", "k") or name in expr.FUNCTIONS \
+                or name in expr.CONSTANTS:
+            raise PydanticCustomError("variables", "expected a variable name (letters, digits, _; not t, k or a "
+                                      "function or constant name), got {name!r}", {"name": name})
+        out[name] = _number(number)
+    return out
+
+
+Variables = Annotated[dict[str, float], BeforeValidator(_variables)]
+
+
 class TaskSpec(SpecModel):
     samples: Annotated[int, Field(ge=2), BeforeValidator(_integer)]
     reference: Signals
     disturbance: DisturbanceSpec = DisturbanceSpec()
+    #: Measured task variables (a payload mass, ...): usable in plant coefficients, user
+    #: regressors and ``scale_by`` of parameterised feed-forward.
+    variables: Variables = {}
 
 
 Delay = Annotated[int, Field(ge=0), BeforeValidator(_integer)] | None
@@ -272,7 +304,103 @@ class LiftedSpec(SpecModel):
     delay: Delay = None
 
 
-LearningSpec = Annotated[Union[PTypeSpec, PreviousFeedbackSpec, QFilterSpec, LiftedSpec],
+TargetSpec = Annotated[Union[PTypeSpec, PreviousFeedbackSpec, QFilterSpec, LiftedSpec],
+                       Field(discriminator="law")]
+
+
+# ---------------------------------------------------------------------------------------------
+# Parameterised feed-forward (basis regressors)
+# ---------------------------------------------------------------------------------------------
+
+Positive = Annotated[float, Field(gt=0), BeforeValidator(_number)]
+NumberTuple = Annotated[tuple[float, ...], BeforeValidator(_number_list)]
+
+
+class _Regressor(SpecModel):
+    scale_by: str | None = None
+
+
+class ConstantRegressor(_Regressor):
+    kind: Literal["constant"]
+
+
+class PolynomialRegressor(_Regressor):
+    kind: Literal["polynomial"]
+    degree: Annotated[int, Field(ge=1, le=20), BeforeValidator(_integer)]
+    include_constant: bool = False
+
+
+class ExponentialRegressor(_Regressor):
+    kind: Literal["exponential"]
+    rate: Number
+
+
+class PowerExponentialRegressor(_Regressor):
+    kind: Literal["power_exponential"]
+    power: Annotated[int, Field(ge=1, le=20), BeforeValidator(_integer)]
+    rate: Number
+
+
+class GaussianRegressor(_Regressor):
+    kind: Literal["gaussian"]
+    centres: NumberTuple
+    width: Positive
+
+
+class BSplineRegressor(_Regressor):
+    kind: Literal["bspline"]
+    knots: NumberTuple
+    degree: Annotated[int, Field(ge=1, le=5), BeforeValidator(_integer)] = 3
+
+
+class FourierRegressor(_Regressor):
+    kind: Literal["fourier"]
+    frequencies: NumberTuple
+
+
+class ReferenceRegressor(_Regressor):
+    kind: Literal["reference"]
+    derivative: Annotated[int, Field(ge=0, le=3), BeforeValidator(_integer)] = 0
+
+
+class ExpressionRegressor(_Regressor):
+    kind: Literal["expression"]
+    expression: str
+
+
+class FilterRegressorSpec(_Regressor):
+    kind: Literal["filter"]
+    poles: tuple[Union[float, str], ...]
+    numerator_order: Annotated[int, Field(ge=0), BeforeValidator(_integer)]
+
+
+RegressorSpec = Annotated[
+    Union[ConstantRegressor, PolynomialRegressor, ExponentialRegressor, PowerExponentialRegressor,
+          GaussianRegressor, BSplineRegressor, FourierRegressor, ReferenceRegressor, ExpressionRegressor,
+          FilterRegressorSpec],
+    Field(discriminator="kind")]
+
+
+class RangeSpec(SpecModel):
+    lower: Union[float, tuple[float, ...], None] = None
+    upper: Union[float, tuple[float, ...], None] = None
+
+
+class BoundsSpec(SpecModel):
+    theta: RangeSpec | None = None
+    u: RangeSpec | None = None
+    rate: Annotated[float, Field(gt=0), BeforeValidator(_number)] | None = None
+
+
+class ParameterisedSpec(SpecModel):
+    law: Literal["parameterised"]
+    target: TargetSpec
+    basis: Annotated[tuple[RegressorSpec, ...], Field(min_length=1)]
+    bounds: BoundsSpec | None = None
+    regularisation: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+
+
+LearningSpec = Annotated[Union[PTypeSpec, PreviousFeedbackSpec, QFilterSpec, LiftedSpec, ParameterisedSpec],
                          Field(discriminator="law")]
 
 
@@ -281,10 +409,28 @@ class NoiseSpec(SpecModel):
     seed: Annotated[int, Field(ge=0), BeforeValidator(_integer)] = 0
 
 
+class GeneralisationSpec(SpecModel):
+    """Apply the learned feed-forward, without learning, to other tasks."""
+
+    scales: NumberTuple | None = None
+    variables: Variables | None = None
+
+
+class PublishedSpec(SpecModel):
+    """A published result to show beside the simulated one (e.g. a book's final error)."""
+
+    source: str
+    final_error: Number
+    measure: str = "not stated"
+    note: str = ""
+
+
 class VerifySpec(SpecModel):
     trials: Annotated[int, Field(ge=0, le=100_000), BeforeValidator(_integer)] = 20
     actual: LtiModel | None = None
     noise: NoiseSpec = NoiseSpec()
+    generalisation: GeneralisationSpec | None = None
+    published: PublishedSpec | None = None
 
 
 class DesignSpec(SpecModel):
@@ -322,7 +468,7 @@ def _tag_models() -> dict[str, type[SpecModel]]:
     """Discriminator value -> section model (``transfer_function`` -> TransferFunctionModel)."""
     tags = {}
     for model in (TransferFunctionModel, StateSpaceModel, PTypeSpec, PreviousFeedbackSpec, QFilterSpec,
-                  LiftedSpec):
+                  LiftedSpec, ParameterisedSpec):
         key = "kind" if "kind" in model.model_fields else "law"
         (value,) = model.model_fields[key].annotation.__args__
         tags[value] = model
@@ -332,18 +478,22 @@ def _tag_models() -> dict[str, type[SpecModel]]:
 #: Discriminator values and the sections they select; pydantic puts the tag into error
 #: locations right after the key holding the union.
 _TAG_MODELS = _tag_models()
-_TAGS = set(_TAG_MODELS) | {"signal", "signal_list", "number", "expression", "csv"}
+_REGRESSOR_TAGS = {model.model_fields["kind"].annotation.__args__[0]: model
+                   for model in _Regressor.__subclasses__()}
+_TAGS = set(_TAG_MODELS) | set(_REGRESSOR_TAGS) | {"signal", "signal_list", "number", "expression", "csv"}
 #: Keys holding a discriminated union, with the discriminator key and its valid values.
 _UNION_KEYS = {
     "plant": ("kind", ["transfer_function", "state_space"]),
     "feedback": ("kind", ["transfer_function", "state_space"]),
     "actual": ("kind", ["transfer_function", "state_space"]),
-    "learning": ("law", ["p_type", "previous_feedback", "q_filter", "lifted"]),
+    "learning": ("law", ["p_type", "previous_feedback", "q_filter", "lifted", "parameterised"]),
+    "target": ("law", ["p_type", "previous_feedback", "q_filter", "lifted"]),
 }
 _SIGNAL_KEYS = {"reference", "output", "input"}
 #: Keys whose value is one nested section model.
 _SECTION_MODELS = {"task": TaskSpec, "disturbance": DisturbanceSpec, "verify": VerifySpec,
-                   "noise": NoiseSpec, "q_filter": QFilterOptions}
+                   "noise": NoiseSpec, "q_filter": QFilterOptions, "bounds": BoundsSpec, "theta": RangeSpec,
+                   "u": RangeSpec, "generalisation": GeneralisationSpec, "published": PublishedSpec}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -451,6 +601,8 @@ def _is_tag(loc: tuple, index: int) -> bool:
     if item in _TAGS and (previous in _UNION_KEYS or previous in _SIGNAL_KEYS or isinstance(previous, int)
                           or previous in ("signal", "signal_list")):
         return True
+    if item in _REGRESSOR_TAGS and isinstance(previous, int):
+        return True
     # Members of plain unions (a signal's float | Expression | CsvSignal) and pydantic's helpers.
     return item.startswith(("function-", "is-instance[")) or item in ("float", "CsvSignal") or "[" in item
 
@@ -471,7 +623,7 @@ def _section_model(loc: tuple) -> type[SpecModel] | None:
         return DesignSpec
     parent = loc[-2]
     if isinstance(parent, str) and _is_tag(loc, len(loc) - 2):
-        return CsvSignal if parent == "csv" else _TAG_MODELS.get(parent)
+        return CsvSignal if parent == "csv" else _TAG_MODELS.get(parent) or _REGRESSOR_TAGS.get(parent)
     return _SECTION_MODELS.get(parent) if isinstance(parent, str) else None
 
 
@@ -482,7 +634,7 @@ def _format_one(item: dict) -> str:
     if kind == "missing":
         return f"{path}: required key is missing"
     if kind in ("union_tag_not_found", "union_tag_invalid"):
-        key, valid = _UNION_KEYS.get(loc[-1], ("kind", []))
+        key, valid = _UNION_KEYS.get(loc[-1], ("kind", sorted(_REGRESSOR_TAGS) if isinstance(loc[-1], int) else []))
         got = ctx.get("tag")
         close = difflib.get_close_matches(str(got), valid, n=1) if got is not None else []
         hint = f"; did you mean {close[0]!r}?" if close else ""
@@ -538,6 +690,9 @@ def _check_semantics(spec: DesignSpec) -> None:
     if actual is not None and actual.dt is not None and abs(actual.dt - spec.dt) > 1e-12:
         raise SpecError(f"expected the plant's sample time {spec.dt:g} s or none, got {actual.dt:g}",
                         path="verify.actual.dt")
+    if spec.verify.generalisation is not None and spec.learning.law != "parameterised":
+        raise SpecError("a generalisation study applies learned parameters to other tasks: it needs "
+                        f"learning.law: parameterised, got {spec.learning.law!r}", path="verify.generalisation")
     delay = getattr(spec.learning, "delay", None)
     if delay is not None and delay >= spec.task.samples:
         raise SpecError(f"expected a delay shorter than task.samples = {spec.task.samples}, got {delay}",

@@ -80,6 +80,10 @@ class LearningLaw(ABC):
     def parameters(self) -> dict:
         """Plain-data parameters for the report and summary.json."""
 
+    def state(self, workspace: Workspace) -> dict | None:
+        """What the law has learned so far, beyond u_ff itself (e.g. ``theta``); None if nothing."""
+        return None
+
     def _workspace(self, problem: LearningProblem, delay: int | None) -> Workspace:
         used = problem.relative_degree if delay is None else delay
         if used >= problem.samples:

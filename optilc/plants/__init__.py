@@ -11,7 +11,8 @@ from .linear import LinearPlant, from_state_space, from_transfer_function
 __all__ = ["LinearPlant", "build"]
 
 
-def build(model, *, dt: float, path: str, default_domain: str) -> LinearPlant:
+def build(model, *, dt: float, path: str, default_domain: str,
+          variables: dict[str, float] | None = None) -> LinearPlant:
     """Build a plant or controller from its spec section.
 
     Parameters
@@ -24,6 +25,8 @@ def build(model, *, dt: float, path: str, default_domain: str) -> LinearPlant:
         Key path of the section, for error messages (``"plant"``, ``"feedback"``, ...).
     default_domain : {"continuous", "discrete"}
         Domain when the section does not say (plants: continuous, controllers: discrete).
+    variables : dict of str to float, optional
+        Task variables that transfer-function coefficients given as text may use.
 
     Returns
     -------
@@ -33,7 +36,9 @@ def build(model, *, dt: float, path: str, default_domain: str) -> LinearPlant:
     name = path.replace(".", "_")
     try:
         if model.kind == "transfer_function":
-            return from_transfer_function(model.num, model.den, dt=dt, continuous=continuous,
+            num = coefficients(model.num, variables or {}, path=f"{path}.num")
+            den = coefficients(model.den, variables or {}, path=f"{path}.den")
+            return from_transfer_function(num, den, dt=dt, continuous=continuous,
                                           method=model.method, name=name, path=path)
         if model.kind == "state_space":
             return from_state_space(model.A, model.B, model.C, model.D, dt=dt, continuous=continuous,
@@ -46,3 +51,16 @@ def build(model, *, dt: float, path: str, default_domain: str) -> LinearPlant:
         message = str(error)
         raise (SpecError(message) if message.startswith(path) else SpecError(message, path=path)) from None
     raise SpecError(f"expected kind transfer_function or state_space, got {model.kind!r}", path=f"{path}.kind")
+
+
+def coefficients(values, variables: dict[str, float], *, path: str) -> list[float]:
+    """Polynomial coefficients with text entries evaluated as expressions of task variables."""
+    from ..expr import parse
+
+    out = []
+    for index, value in enumerate(values):
+        if isinstance(value, str):
+            expression = parse(value, variables=tuple(variables), path=f"{path}[{index}]")
+            value = float(expression.evaluate(**{name: variables[name] for name in expression.names}))
+        out.append(value)
+    return out

@@ -50,7 +50,8 @@ class Verification:
     assessment: object
 
 
-def build(design, certificate, runs: list[Verification], *, date: str | None = None) -> ReportModel:
+def build(design, certificate, runs: list[Verification], *, date: str | None = None,
+          generalisation: tuple = ()) -> ReportModel:
     """Assemble the report of one design.
 
     Parameters
@@ -61,6 +62,8 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         The run on the design model first, then the run on the actual plant, if any.
     date : str, optional
         ISO timestamp for the header (default now, UTC).
+    generalisation : tuple of GeneralisationResult
+        The learned feed-forward applied to other tasks (parameterised laws).
     """
     spec = design.spec
     date = date or _datetime.datetime.now(_datetime.timezone.utc).isoformat(timespec="seconds")
@@ -73,6 +76,11 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         _certificate_section(design, certificate, figures),
         *[_verification_section(design, certificate, run, figures, index) for index, run in enumerate(runs)],
     ]
+    if certificate.parameter_iteration is not None:
+        parameterised = _parameterised_summary(design, certificate, runs[0], generalisation)
+        summary["design"]["parameterised"] = plain(parameterised["design"])
+        summary["verification"].update(plain(parameterised["verification"]))
+        sections.insert(2, _parameterised_section(design, certificate, runs[0], generalisation, parameterised))
     nominal = runs[0].history
     verdict = ("converges" if certificate.convergence.asymptotic else "does not converge")
     summary_line = (f"{certificate.law} learning {verdict} on the design model "
@@ -260,6 +268,113 @@ def _certificate_section(design, certificate, figures) -> dict:
                     tables=[{"caption": "Recomputed from the lifted design model",
                              "columns": ["quantity", "value", "verdict"], "rows": rows}],
                     figures=figs)
+
+
+def error_measures(error: np.ndarray) -> dict:
+    """The three error measures a report states exactly, of one trial's error (N, ny)."""
+    e = np.asarray(error).reshape(-1)
+    return {"sum_of_squares": float(np.sum(e ** 2)), "mean_square": float(np.mean(e ** 2)),
+            "norm": float(np.linalg.norm(e))}
+
+
+def _parameterised_summary(design, certificate, run: Verification, generalisation) -> dict:
+    from ..ilc import LearningProblem
+
+    law, history = design.law, run.history
+    iteration = certificate.parameter_iteration
+    lifted = LearningProblem(loop=design.loop, samples=design.t.size).lifted(certificate.delay)
+    d, n = lifted.delay, lifted.samples
+    e0 = history.trials[0].e
+    best = np.linalg.lstsq(lifted.H @ law.Psi[:n], e0[d:d + n, 0], rcond=None)[0]
+    best_error = np.hypot(np.linalg.norm(e0[:d]), np.linalg.norm(e0[d:d + n, 0] - lifted.H @ (law.Psi[:n] @ best)))
+    thetas = [p["theta"] for p in history.params] if history.params else []
+    final = error_measures(history.trials[-1].e)
+    published = design.spec.verify.published
+    design_part = {
+        "basis": law.names,
+        "theta": thetas[-1] if thetas else None,
+        "basis_rank": iteration.basis_rank,
+        "basis_columns": iteration.basis_columns,
+        "basis_condition_number": iteration.basis_condition_number,
+        "parameter_spectral_radius": iteration.convergence.spectral_radius,
+        "parameter_max_singular_value": iteration.convergence.max_singular_value,
+        "predicted_limit_error_norm": run.assessment.limit_error_norm,
+        "best_reachable_error_norm": float(best_error),
+    }
+    verification_part = {
+        "theta": thetas,
+        "active_constraints": [p.get("active", {}) for p in history.params] if history.params else [],
+        "final_error": final,
+        "published": None if published is None else {
+            "source": published.source, "final_error": published.final_error, "measure": published.measure,
+            "ratio_to_sum_of_squares": published.final_error / final["sum_of_squares"]
+            if final["sum_of_squares"] > 0 else None},
+        "generalisation": [
+            {"label": g.label, "reference_scale": g.reference_scale, "variables": g.variables,
+             "error_norm": g.error_norm, "error_rms": g.error_rms, "error_max": g.error_max,
+             "baseline_error_norm": g.baseline_error_norm} for g in generalisation],
+    }
+    return {"design": design_part, "verification": verification_part}
+
+
+def _parameterised_section(design, certificate, run: Verification, generalisation, data: dict) -> dict:
+    law, history = design.law, run.history
+    part, verified = data["design"], data["verification"]
+    iteration = certificate.parameter_iteration
+    theta = part["theta"]
+    basis_rows = [[i, name, None if theta is None else float(theta[i])] for i, name in enumerate(law.names)]
+    iteration_rows = [
+        ["spectral radius of the parameter iteration M", part["parameter_spectral_radius"]],
+        ["||M||_2", part["parameter_max_singular_value"]],
+        ["rank of Psi / columns", f"{part['basis_rank']} / {part['basis_columns']}"],
+        ["condition number of Psi", _finite(part["basis_condition_number"])],
+        ["predicted limit error 2-norm (fixed point)", part["predicted_limit_error_norm"]],
+        ["best error 2-norm reachable in span(Psi)", part["best_reachable_error_norm"]],
+        ["simulated final error 2-norm", history.error_norm[-1]],
+    ]
+    final = verified["final_error"]
+    measure_rows = [["sum of squares  sum_t e(t)^2", final["sum_of_squares"]],
+                    ["mean square  (1/N) sum_t e(t)^2", final["mean_square"]],
+                    ["2-norm  sqrt(sum_t e(t)^2)", final["norm"]]]
+    tables = [
+        {"caption": "Basis regressors and the learned parameters (last trial)", "columns": ["#", "regressor", "theta"],
+         "rows": basis_rows},
+        {"caption": "Parameter iteration theta_(k+1) = M theta_k + c (unconstrained, design model)",
+         "columns": ["quantity", "value"], "rows": iteration_rows},
+        {"caption": f"Error measures of the last trial (trial {len(history.trials) - 1}; N = {design.t.size} samples)",
+         "columns": ["measure", "value"], "rows": measure_rows},
+    ]
+    paragraphs = [
+        f"The feed-forward is u_ff = Psi theta with {part['basis_columns']} regressors. Every trial the "
+        f"{law.target.name} target u_des = u_k + A e_k is fitted by "
+        + ("constrained least squares (OSQP, warm-started)" if law.bounds is not None else "least squares")
+        + (f" with ridge weight {law.regularisation:g}" if law.regularisation > 0 else "") + "."]
+    notes = []
+    if iteration.basis_rank < iteration.basis_columns:
+        notes.append(f"Psi is rank-deficient (rank {iteration.basis_rank} of {iteration.basis_columns} columns): "
+                     "theta is not unique; the fit takes the minimum-norm solution"
+                     + ("" if law.regularisation > 0 else " (set learning.regularisation to regularise)") + ".")
+    published = verified["published"]
+    if published is not None:
+        ratio = published["ratio_to_sum_of_squares"]
+        tables.append({"caption": f"Published result: {published['source']}", "columns": ["quantity", "value"],
+                       "rows": [["published final error", published["final_error"]],
+                                ["its measure", published["measure"]],
+                                ["ours: sum of squares", final["sum_of_squares"]],
+                                ["published / our sum of squares", ratio]]})
+        if design.spec.verify.published.note:
+            paragraphs.append(design.spec.verify.published.note)
+    if law.bounds is not None and verified["active_constraints"]:
+        rows = [[k, ", ".join(f"{g}: {c}" for g, c in active.items() if c) or "none"]
+                for k, active in enumerate(verified["active_constraints"])]
+        tables.append({"caption": "Active constraints of the fit that produced each trial's feed-forward",
+                       "columns": ["trial", "active bounds (count)"], "rows": rows})
+    if generalisation:
+        rows = [[g.label, g.error_norm, g.error_rms, g.error_max, g.baseline_error_norm] for g in generalisation]
+        tables.append({"caption": "Generalisation: the last theta applied to other tasks, without learning",
+                       "columns": ["task", "error 2-norm", "error RMS", "error max", "without feed-forward"],
+                       "rows": rows})
+    return _section("parameterised", "Parameterised feed-forward", paragraphs=paragraphs, tables=tables, notes=notes)
 
 
 def _gain_sweep(design, certificate):
