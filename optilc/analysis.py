@@ -249,14 +249,15 @@ def transient_peak(M: np.ndarray, trials: int = TRANSIENT_TRIALS) -> float:
     """``max_{0 <= k <= trials} ||M^k||_2`` (1 for k = 0): the worst transient growth."""
     peak = 1.0
     power = np.eye(M.shape[0])
-    for _ in range(trials):
-        power = power @ M
-        if not np.all(np.isfinite(power)):
-            return float("inf")
-        norm = float(np.linalg.norm(power, 2))
-        peak = max(peak, norm)
-        if norm < 1e-8 or not np.isfinite(norm):
-            break
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(trials):
+            power = power @ M
+            if not np.all(np.isfinite(power)):
+                return float("inf")
+            norm = float(np.linalg.norm(power, 2))
+            peak = max(peak, norm)
+            if norm < 1e-8:
+                break
     return peak
 
 

@@ -22,7 +22,10 @@ References
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
 import time
 from dataclasses import dataclass
 from itertools import combinations
@@ -32,6 +35,33 @@ import osqp
 import scipy.sparse as sparse
 
 from ..errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
+
+
+@contextlib.contextmanager
+def _silenced_c_stdout():
+    """Discard what C code writes to file descriptor 1 while the block runs.
+
+    OSQP 1.x prints "Polishing not needed - no active set detected at optimal point" on every
+    solve without active constraints, whatever ``verbose`` says (osqp/osqp issue #785), which
+    would flood the CLI's stdout with one line per trial. Python's own ``sys.stdout`` is
+    flushed first and is unaffected.
+    """
+    try:
+        descriptor = sys.__stdout__.fileno()
+    except (AttributeError, ValueError, OSError):  # no real stdout (embedded, captured): nothing to do
+        yield
+        return
+    sys.__stdout__.flush()
+    saved = os.dup(descriptor)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), descriptor)
+            try:
+                yield
+            finally:
+                os.dup2(saved, descriptor)
+    finally:
+        os.close(saved)
 
 __all__ = ["ConstrainedLeastSquares", "FitBounds", "FitResult"]
 
@@ -330,7 +360,8 @@ class ConstrainedLeastSquares:
         warm = self._fits > 0
         start = time.perf_counter()
         self._solver.update(q=-2.0 * (self._Psi.T @ u_des))
-        result = self._solver.solve(raise_error=False)
+        with _silenced_c_stdout():
+            result = self._solver.solve(raise_error=False)
         elapsed = time.perf_counter() - start
         status_val = result.info.status_val
         if status_val != osqp.SolverStatus.OSQP_SOLVED:
