@@ -693,6 +693,13 @@ def _check_semantics(spec: DesignSpec) -> None:
     if spec.verify.generalisation is not None and spec.learning.law != "parameterised":
         raise SpecError("a generalisation study applies learned parameters to other tasks: it needs "
                         f"learning.law: parameterised, got {spec.learning.law!r}", path="verify.generalisation")
+    study = spec.verify.generalisation
+    if study is not None and study.variables:
+        unknown = sorted(set(study.variables) - set(spec.task.variables))
+        if unknown:
+            raise SpecError(f"expected variables declared in task.variables "
+                            f"({', '.join(spec.task.variables) or 'none'}), got {', '.join(unknown)}",
+                            path="verify.generalisation.variables")
     delay = getattr(spec.learning, "delay", None)
     if delay is not None and delay >= spec.task.samples:
         raise SpecError(f"expected a delay shorter than task.samples = {spec.task.samples}, got {delay}",
