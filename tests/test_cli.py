@@ -490,3 +490,19 @@ def test_failed_rename_leaves_no_half_report(short_spec, tmp_path, monkeypatch):
     with pytest.raises(OSError, match="Input/output error"):
         cli.main(["design", str(short_spec), "--out", "OUT", "--quiet"])
     assert leftovers(tmp_path / "OUT") == []
+
+
+@pytest.mark.parametrize("design", sorted((REPO / "designs").glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_design_in_designs_validates_and_designs(design, tmp_path):
+    # End to end on every documented design: the real console command, exit 0, both files.
+    optilc = str(Path(sys.executable).parent / "optilc")
+    checked = subprocess.run([optilc, "validate", str(design)], capture_output=True, text=True, timeout=60)
+    assert checked.returncode == 0, checked.stderr
+    out = tmp_path / design.stem
+    made = subprocess.run([optilc, "design", str(design), "--out", str(out), "--quiet"],
+                          capture_output=True, text=True, timeout=300)
+    assert made.returncode == 0, made.stderr
+    assert made.stdout == "" and made.stderr == ""
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(summary["verification"]["error_norm"]) == summary["verification"]["trials"] + 1
+    assert summary["verification"]["error_norm"][-1] < summary["verification"]["error_norm"][0]

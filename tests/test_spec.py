@@ -169,7 +169,7 @@ def test_signal_lists_are_immutable():
     ("name: example-5-1", "name: 'bad name!'", r"name: expected a name of letters, digits.*, got 'bad name!'"),
     ("structure:  feedforward", "structure:  sideways",
      r"structure: expected one of 'feedforward' or 'prefilter', got 'sideways'"),
-    ("num: [1.8]", "num: []", r"plant\.num: expected a non-empty list of numbers, got \[\]"),
+    ("num: [1.8]", "num: []", r"plant\.num: expected a non-empty list of coefficients or \{roots: \[\.\.\.\], gain: number\}, got \[\]"),
     ("num: [1.8]", "num: [0]", r"plant\.num: expected at least one non-zero coefficient, got \[0\]"),
 ])
 def test_bad_value_names_path_expected_and_found(old, new, pattern):
