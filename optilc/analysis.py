@@ -213,7 +213,7 @@ def long_trial_convergence(lifted: LiftedSystem, gain) -> Convergence:
     n, d = lifted.samples, lifted.delay
     block = np.eye(lifted.ny) - lifted.first_markov @ eta
     eigenvalues = np.tile(np.linalg.eigvals(block), n)
-    kernel = np.stack([lifted.markov_block(d + k) for k in range(n)])
+    kernel = lifted.markov_range(d, n)
     length = FREQUENCY_OVERSAMPLING * 2 ** int(np.ceil(np.log2(n)))
     symbol = np.fft.fft(kernel, n=length, axis=0)  # (L, ny, nu): G(w_l)
     bound = float(np.max(np.linalg.svd(np.eye(lifted.ny) - symbol @ eta, compute_uv=False)))

@@ -161,17 +161,18 @@ def _parameterised_law(learning, *, base_dir, t, dt, reference, variables) -> Le
     target = build_law(learning.target, base_dir=base_dir)
     regressors = tuple(_regressor(entry, path=f"learning.basis[{i}]") for i, entry in enumerate(learning.basis))
     context = basis.BasisContext(t=t, dt=dt, reference=reference[:, 0], variables=dict(variables))
-    for index, regressor in enumerate(regressors):
+    columns = 0
+    for index, regressor in enumerate(regressors):  # one by one, so an error names its entry
         try:
-            basis.basis_matrix([regressor], context)
+            columns += basis.basis_matrix([regressor], context).shape[1]
         except SpecError as error:
             raise SpecError(error.message, path=error.path or f"learning.basis[{index}]") from None
     bounds = None
     if learning.bounds is not None:
         b = learning.bounds
         bounds = FitBounds(
-            theta_lower=_bound(b.theta.lower if b.theta else None, len(basis.basis_names(list(regressors), context))),
-            theta_upper=_bound(b.theta.upper if b.theta else None, len(basis.basis_names(list(regressors), context))),
+            theta_lower=_bound(b.theta.lower if b.theta else None, columns),
+            theta_upper=_bound(b.theta.upper if b.theta else None, columns),
             u_lower=None if b.u is None else _plain_bound(b.u.lower),
             u_upper=None if b.u is None else _plain_bound(b.u.upper),
             rate_max=b.rate, dt=dt)

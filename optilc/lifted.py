@@ -74,6 +74,13 @@ class LiftedSystem:
             return self.markov[index]
         return np.zeros((self.ny, self.nu))
 
+    def markov_range(self, start: int, count: int) -> np.ndarray:
+        """(count, ny, nu) Markov blocks ``h_start ... h_{start+count-1}`` (zero beyond the data)."""
+        blocks = np.zeros((count, self.ny, self.nu))
+        available = self.markov[start:start + count]
+        blocks[: available.shape[0]] = available
+        return blocks
+
     @cached_property
     def H(self) -> np.ndarray:
         """(samples*ny, samples*nu) ndarray: the dense lifted matrix (analysis of small N only)."""
@@ -96,7 +103,7 @@ class LiftedSystem:
         n = self.samples
         y = np.zeros((n, self.ny))
         # y(d+i) = sum_j h_{d+i-j} u(j): convolve every (output, input) channel pair.
-        kernel = np.stack([self.markov_block(k) for k in range(self.delay + n)])
+        kernel = self.markov_range(0, self.delay + n)
         from scipy.signal import oaconvolve
 
         for out in range(self.ny):
