@@ -168,14 +168,16 @@ def _parameterised_law(learning, *, base_dir, t, dt, reference, variables) -> Le
         except SpecError as error:
             raise SpecError(error.message, path=error.path or f"learning.basis[{index}]") from None
     bounds = None
-    if learning.bounds is not None:
-        b = learning.bounds
+    b = learning.bounds
+    if b is not None and (b.theta is not None or b.u is not None or b.rate is not None):
         bounds = FitBounds(
             theta_lower=_bound(b.theta.lower if b.theta else None, columns),
             theta_upper=_bound(b.theta.upper if b.theta else None, columns),
             u_lower=None if b.u is None else _plain_bound(b.u.lower),
             u_upper=None if b.u is None else _plain_bound(b.u.upper),
             rate_max=b.rate, dt=dt)
+        if not bounds.groups():
+            bounds = None
     return Parameterised(target=target, regressors=regressors, context=context, bounds=bounds,
                          regularisation=learning.regularisation)
 

@@ -8,6 +8,15 @@ _EXPORTS = {
     "ConstrainedLeastSquares": "least_squares",
     "FitBounds": "least_squares",
     "FitResult": "least_squares",
+    "RobustCertificate": "robust",
+    "RobustGain": "robust",
+    "SampledWorstCase": "robust",
+    "TargetGain": "robust",
+    "design_target": "robust",
+    "eta_from_target": "robust",
+    "robust_eta": "robust",
+    "LiftedDesign": "lifted",
+    "lifted_matrix": "lifted",
 }
 
 __all__ = sorted(_EXPORTS)
