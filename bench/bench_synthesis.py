@@ -51,7 +51,7 @@ def lifted_design(structure: str, bandwidth: int | None = None):
         )
         return {"bound": result.bound, "solver": result.solver, "status": result.status,
                 "accuracy": result.accuracy, "parameters": result.parameters,
-                "time": result.solve_time}
+                "time": result.solve_time, "iterations": result.iterations}
 
     def limit():
         from optilc.synthesis.lifted import SAMPLE_LIMITS
@@ -100,7 +100,7 @@ def run_row(name: str, samples: int, solver: str | None, cap: float, ignore_limi
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[6, 10, 20, 40, 60])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[6, 10, 20, 40, 60, 80, 100, 120])
     parser.add_argument("--designs", nargs="+", default=list(DESIGNS), choices=list(DESIGNS))
     parser.add_argument("--solver", default=None, help="force a cvxpy solver (default: by size)")
     parser.add_argument("--cap", type=float, default=120.0, help="seconds per row (default 120)")
@@ -112,7 +112,7 @@ def main(argv=None) -> int:
     import optilc.synthesis.lifted  # noqa: F401
 
     header = (f"{'design':<12} {'N':>5} {'params':>7} {'solver':<9} {'status':<19} "
-              f"{'time [s]':>9} {'bound':>9} {'accuracy':>9}")
+              f"{'time [s]':>9} {'iters':>6} {'bound':>9} {'accuracy':>9}")
     print(header)
     print("-" * len(header))
     for name in args.designs:
@@ -131,7 +131,8 @@ def main(argv=None) -> int:
                 print(f"{name:<12} {samples:>5} {'':>7} {row['error']}")
                 continue
             print(f"{name:<12} {samples:>5} {row['parameters']:>7} {row['solver']:<9} "
-                  f"{row['status']:<19} {row['time']:>9.2f} {row['bound']:>9.5f} {row['accuracy']:>9.1e}",
+                  f"{row['status']:<19} {row['time']:>9.2f} {row.get('iterations') or '':>6} "
+                  f"{row['bound']:>9.5f} {row['accuracy']:>9.1e}",
                   flush=True)
     return 0
 

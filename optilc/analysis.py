@@ -31,6 +31,10 @@ __all__ = [
 #: Number of trials over which the transient peak max_k ||M^k||_2 is searched.
 TRANSIENT_TRIALS = 200
 
+#: Largest iteration matrix whose transient peak is searched (200 dense 2-norms cost minutes at
+#: n = 1500); beyond it the peak is NaN unless ||M||_2 < 1, which makes it exactly 1.
+TRANSIENT_LIMIT = 400
+
 #: Largest lifted window (samples x channels) analysed with dense matrices. Longer trials get
 #: the structured certificate of a per-sample gain (:func:`long_trial_convergence`), which
 #: never forms H (DESIGN.md numerical rules).
@@ -57,7 +61,7 @@ class Convergence:
         ``||M||_2``; ``< 1`` proves monotone decrease of the 2-norm.
     transient_peak : float
         ``max_{0 <= k <= 200} ||M^k||_2``: how much the norm can grow before it decays
-        (NaN when not computed).
+        (1 when ``||M||_2 < 1``; NaN when not computed: ``n > TRANSIENT_LIMIT``).
     domain : str
         ``"error"`` (no Q-filter) or ``"input"`` (Q-filtered law).
     method : str
@@ -174,12 +178,19 @@ def convergence(H, A, *, Q=None, block: tuple[int, int] | None = None) -> Conver
         M = Q @ (np.eye(H.shape[1]) - A_full @ H)
         domain, size = "input", nu
     eigenvalues = block_triangular_eigenvalues(M, size)
+    sigma = float(np.linalg.norm(M, 2))
+    if sigma < 1:
+        peak = 1.0  # ||M^k|| <= ||M||^k < 1 for k >= 1
+    elif M.shape[0] <= TRANSIENT_LIMIT:
+        peak = transient_peak(M)
+    else:
+        peak = float("nan")
     return Convergence(
         iteration_matrix=M,
         eigenvalues=eigenvalues,
         spectral_radius=float(np.max(np.abs(eigenvalues))),
-        max_singular_value=float(np.linalg.norm(M, 2)),
-        transient_peak=transient_peak(M),
+        max_singular_value=sigma,
+        transient_peak=peak,
         domain=domain,
     )
 
@@ -221,6 +232,40 @@ def long_trial_convergence(lifted: LiftedSystem, gain) -> Convergence:
     return Convergence(iteration_matrix=None, eigenvalues=eigenvalues, spectral_radius=rho,
                        max_singular_value=bound, transient_peak=1.0 if bound < 1 else float("nan"),
                        domain="error", method="frequency bound")
+
+
+def frequency_condition(law, lifted: LiftedSystem) -> Convergence:
+    """Frequency-domain convergence condition of an FIR law on a long trial (no dense H).
+
+    ``max_w |Q(e^{jw}) (1 - L(e^{jw}) P(e^{jw}))|`` with ``P(e^{jw}) = sum_{k<N} h_{d+k} e^{-jwk}``
+    on an FFT grid of ``16 * 2^ceil(log2 N)`` frequencies: the condition of the infinite-length
+    trial, which the lifted finite-N iteration approaches for long trials. It is reported as both
+    the spectral radius and the largest singular value (``method = "frequency condition"``) and
+    is not a finite-N proof; no eigenvalues are computed.
+    """
+    from scipy.signal import freqz
+
+    n, d = lifted.samples, lifted.delay
+    length = FREQUENCY_OVERSAMPLING * 2 ** int(np.ceil(np.log2(n)))
+    symbol = np.fft.fft(lifted.markov_range(d, n)[:, 0, 0], n=length)[: length // 2 + 1]
+    frequencies = np.linspace(0.0, np.pi, length // 2 + 1)
+    magnitude = 1.0
+    if law.q is not None:
+        b, a = law.q.coefficients
+        magnitude = np.abs(freqz(b, a, worN=frequencies)[1]) ** 2
+    bound = float(np.max(np.abs(magnitude * (1.0 - law.frequency_response(frequencies) * symbol))))
+    return Convergence(iteration_matrix=None, eigenvalues=np.zeros(0, dtype=complex), spectral_radius=bound,
+                       max_singular_value=bound, transient_peak=1.0 if bound < 1 else float("nan"),
+                       domain="input" if law.q is not None else "error", method="frequency condition")
+
+
+def _law_convergence(law, linear_or_none, lifted: LiftedSystem) -> Convergence:
+    """The law's iteration on one lifted plant: dense, structured, or the frequency condition."""
+    if is_long(lifted) and getattr(law, "name", "") == "fir":
+        return frequency_condition(law, lifted)
+    if is_long(lifted):
+        return long_trial_convergence(lifted, linear_or_none.A)
+    return convergence(lifted, linear_or_none.A, Q=linear_or_none.Q)
 
 
 def is_long(lifted: LiftedSystem) -> bool:
@@ -517,6 +562,9 @@ class Certificate:
     plants: int
     statement: str
     parameter_iteration: ParameterIteration | None = None
+    per_plant: tuple = ()
+    set_description: str | None = None
+    nominal: Convergence | None = None
 
     @property
     def spectral_radius(self) -> float:
@@ -527,8 +575,8 @@ class Certificate:
         return self.convergence.max_singular_value
 
 
-def certify(law, problem) -> Certificate:
-    """Certificate of a linear learning law on the design loop of ``problem``.
+def certify(law, problem, *, plant_set=None) -> Certificate:
+    """Certificate of a linear learning law on the design loop, and on a plant set.
 
     Parameters
     ----------
@@ -536,11 +584,81 @@ def certify(law, problem) -> Certificate:
         A law with ``linear_model(problem)``.
     problem : LearningProblem
         Design loop and trial length.
+    plant_set : PlantSet, optional
+        Plants the certificate must also cover (``optilc.plant_sets``). The law is fixed (it
+        was designed on the design model or the set); its iteration is recomputed on every
+        covered plant, and the certificate's spectral radius and largest singular value are
+        the worst over the design model and those plants.
 
     Returns
     -------
     Certificate
     """
+    nominal = _certify_one(law, problem)
+    if plant_set is None:
+        return nominal
+    return _certify_set(law, problem, nominal, plant_set)
+
+
+def _certify_set(law, problem, nominal: Certificate, plant_set) -> Certificate:
+    from dataclasses import replace
+
+    from .ilc import LearningProblem
+
+    if nominal.parameter_iteration is not None:
+        raise SpecError("uncertainty sets are not supported with the parameterised law yet (its parameter "
+                        "iteration is certified on the design model only)", path="uncertainty")
+    rows = [("design model", nominal.spectral_radius, nominal.max_singular_value)]
+    for index, loop in enumerate(plant_set.covered):
+        # The law's matrices are those of the design model; the plant's lifted H changes.
+        other = LearningProblem(loop=loop, samples=problem.samples)
+        delay = nominal.delay
+        lifted = other.lifted(delay)
+        linear = None if (is_long(lifted) and law.name == "fir") else law.linear_model(problem)
+        result = _law_convergence(law, linear, lifted)
+        rows.append((f"plant {index + 1}: {loop.plant.description}", result.spectral_radius,
+                     result.max_singular_value))
+    rho = max(r[1] for r in rows)
+    sigma = max(r[2] for r in rows)
+    worst = Convergence(iteration_matrix=nominal.convergence.iteration_matrix,
+                        eigenvalues=nominal.convergence.eigenvalues, spectral_radius=rho, max_singular_value=sigma,
+                        transient_peak=nominal.convergence.transient_peak, domain=nominal.convergence.domain,
+                        method=nominal.convergence.method)
+    kind = "covering the whole set" if plant_set.proof else "a sampled set: not a proof for every plant in it"
+    statement = (f"Over the plant set ({plant_set.description}; {kind}) and the design model, {len(rows)} plants: "
+                 f"worst spectral radius {rho:.4g}, worst largest singular value {sigma:.4g}: "
+                 + ("asymptotic convergence on every covered plant" if rho < 1 else
+                    "NOT convergent on every covered plant")
+                 + ("; monotone decrease of the 2-norm on every covered plant." if sigma < 1 else
+                    "; monotone decrease not proven on every covered plant.")
+                 + " On the design model alone: " + nominal.statement.replace(
+                     " No plant-model mismatch is covered by this certificate.", ""))
+    return replace(nominal, convergence=worst, robust=bool(rho < 1), plants=len(rows), per_plant=tuple(rows),
+                   set_description=plant_set.description, nominal=nominal.convergence, statement=statement)
+
+
+def _fir_long_certificate(law, problem) -> Certificate:
+    lifted = problem.lifted(law._workspace(problem, law.delay).delay)
+    result = frequency_condition(law, lifted)
+    statement = (f"Long trial ({lifted.samples}-sample window, beyond the dense limit of {DENSE_LIMIT}): the FIR "
+                 f"law's frequency condition max_w |Q (1 - L P)| on the design model is {result.spectral_radius:.4g}"
+                 + (" < 1" if result.spectral_radius < 1 else " >= 1")
+                 + ". This is the condition of the infinite-length trial, not a finite-N proof; no lifted "
+                   "eigenvalues or singular values were computed. No plant-model mismatch is covered by this "
+                   "certificate.")
+    return Certificate(
+        law=law.name, convergence=result, delay=lifted.delay, relative_degree=lifted.relative_degree,
+        window=lifted.samples, first_markov=lifted.first_markov,
+        eta_range_asymptotic=_asymptotic_range(np.linalg.eigvals(lifted.first_markov)),
+        eta_range_monotone=None, deadbeat_gain=None, condition_number=float("nan"),
+        robust=None, plants=1, statement=statement)
+
+
+def _certify_one(law, problem) -> Certificate:
+    if getattr(law, "name", "") == "fir":
+        lifted = problem.lifted(law._workspace(problem, law.delay).delay)
+        if is_long(lifted):
+            return _fir_long_certificate(law, problem)
     linear = law.linear_model(problem)
     lifted = linear.lifted
     square = lifted.ny == lifted.nu
@@ -675,8 +793,8 @@ def assess(history, law, problem) -> Assessment:
     window from the simulated trial-0 error; samples before the window (``t < d``) cannot be
     changed by learning and are carried unchanged.
     """
-    linear = law.linear_model(problem)
-    lifted = linear.lifted
+    delay = law.init(problem).delay
+    lifted = problem.lifted(delay)
     d, n = lifted.delay, lifted.samples
     e0 = history.trials[0].e
     before = np.linalg.norm(e0[:d])
@@ -685,8 +803,9 @@ def assess(history, law, problem) -> Assessment:
         predicted, limit = _predict_parameterised(law, problem, lifted, inside0.reshape(-1),
                                                   len(history.trials))
     elif is_long(lifted):
-        predicted, limit = _predict_long(lifted, linear.A, inside0, len(history.trials))
+        predicted, limit = _predict_matrix_free(law, problem, lifted, e0, len(history.trials))
     else:
+        linear = law.linear_model(problem)
         predicted, limit = _predict_dense(lifted, linear, inside0.reshape(-1), len(history.trials))
     predicted = np.hypot(before, predicted)
     limit = float(np.hypot(before, limit))
@@ -744,15 +863,22 @@ def _predict_parameterised(law, problem, lifted, inside0, count):
     return np.asarray(norms), limit
 
 
-def _predict_long(lifted, gain, inside0, count):
-    """The same prediction for a per-sample gain, applying H by convolution (no dense H)."""
-    eta = np.asarray(gain, dtype=float)
-    eta = eta * np.eye(lifted.nu) if eta.ndim == 0 else eta
-    u = np.zeros((lifted.samples, lifted.nu))
+def _predict_matrix_free(law, problem, lifted, e0, count):
+    """Error norms the design model predicts, applying H by convolution and the law's own update.
+
+    ``e_k = e_0 - H u_k`` on the window (``lifted.apply``), ``u_{k+1} = law.update(u_k, e_k)``:
+    no dense matrix, so it works for long trials. The limit is not computed (NaN).
+    """
+    workspace = law.init(problem)
+    d, n = lifted.delay, lifted.samples
+    u = np.zeros((problem.samples, problem.nu))
+    inside0 = e0[d:d + n]
     norms = []
-    for _ in range(count):
-        e = inside0 - lifted.apply(u)
-        norms.append(np.linalg.norm(e))
-        u = u + e @ eta.T
-    # With rho < 1 and no Q-filter the error converges to zero (H and eta invertible blocks).
-    return np.asarray(norms), 0.0
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(count):
+            window = inside0 - lifted.apply(u[:n])
+            norms.append(np.linalg.norm(window))
+            error = np.array(e0, dtype=float, copy=True)
+            error[d:d + n] = window
+            u = law.update(workspace, u, error)
+    return np.asarray(norms), float("nan")

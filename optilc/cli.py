@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 
 from . import __version__
@@ -81,9 +82,15 @@ def _design(args) -> int:
     loaded = spec.load(args.spec)
     out_dir = Path(args.out) if args.out else Path("reports") / loaded.name
     report.check_output(out_dir, force=args.force)
-    built = design.build(loaded)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        built = design.build(loaded)
+    for warning in caught:
+        progress(f"warning: {warning.message}")
     problem = ilc.LearningProblem(loop=built.loop, samples=loaded.task.samples)
-    certificate = analysis.certify(built.law, problem)
+    if built.synthesis is not None:
+        progress(f"synthesis: {_synthesis_line(built.synthesis)}")
+    certificate = analysis.certify(built.law, problem, plant_set=built.plant_set)
     progress(f"certificate: spectral radius {certificate.spectral_radius:.4g}, max singular value "
              f"{certificate.max_singular_value:.4g}")
     iteration = certificate.parameter_iteration
@@ -103,10 +110,43 @@ def _design(args) -> int:
         progress(f"{label}: error 2-norm {history.error_norm[0]:.4g} -> {history.error_norm[-1]:.4g} "
                  f"over {built.trials} trials")
     studies = _generalisation(loaded, built, runs[0].history, progress)
-    model = report.build(built, certificate, runs, generalisation=studies)
+    drawn = _drawn_plants(built, progress)
+    noise = None
+    if loaded.verify.noise.runs > 0 and loaded.verify.noise.output_std > 0:
+        from .studies import noise_study
+
+        noise = noise_study(built, runs=loaded.verify.noise.runs)
+        progress(f"noise: {noise.runs} Monte Carlo runs, last-trial measured RMS {noise.measured_rms_mean[-1]:.4g} "
+                 f"against the predicted stationary {noise.predicted_rms:.4g}")
+    model = report.build(built, certificate, runs, generalisation=studies, drawn=drawn, noise=noise)
     written = report.write(model, out_dir, force=args.force)
     progress(f"wrote {', '.join(str(p) for p in written)} in {time.perf_counter() - started:.2f} s")
     return EXIT_OK
+
+
+def _synthesis_line(result) -> str:
+    solver = getattr(result, "solver", None)
+    parts = [type(result).__name__]
+    for name in ("rate", "bound"):
+        if hasattr(result, name):
+            parts.append(f"{name} {getattr(result, name):.4g}")
+    if solver:
+        parts.append(f"{solver} {getattr(result, 'status', '')} in {getattr(result, 'solve_time', float('nan')):.2f} s")
+    return ", ".join(parts)
+
+
+def _drawn_plants(built, progress) -> tuple:
+    """Histories of the trials on the plants drawn from the uncertainty set (seeded)."""
+    from . import ilc
+
+    if built.plant_set is None or not built.plant_set.drawn:
+        return ()
+    histories = tuple(ilc.run(built.loop, built.law, reference=built.reference, trials=built.trials,
+                              actual=loop, disturbances=built.disturbances) for loop in built.plant_set.drawn)
+    finals = [h.error_norm[-1] for h in histories]
+    progress(f"{len(histories)} plants drawn from the set: final error 2-norm from {min(finals):.4g} to "
+             f"{max(finals):.4g}")
+    return histories
 
 
 def _generalisation(loaded, built, history, progress) -> tuple:

@@ -38,6 +38,11 @@ class Design:
         Sample times, ``k * dt``.
     reference : (N, ny) ndarray
     disturbances : Disturbances
+    plant_set : PlantSet or None
+        The uncertainty set (``uncertainty`` section): covered and drawn plants in the loop.
+    synthesis : object or None
+        The convex program's result that produced the law (RobustGain, TargetGain,
+        LiftedDesign, FirDesign), with its own certificate, solver and timing.
     """
 
     spec: object
@@ -47,6 +52,8 @@ class Design:
     t: np.ndarray
     reference: np.ndarray
     disturbances: Disturbances
+    plant_set: object | None = None
+    synthesis: object | None = None
 
     @property
     def trials(self) -> int:
@@ -104,10 +111,93 @@ def build(spec, *, variables: dict[str, float] | None = None, reference_scale: f
         input=None if disturbance.input is None else signal_array(
             disturbance.input, t=t, channels=plant.nu, path="task.disturbance.input", base_dir=base),
         noise_std=spec.verify.noise.output_std, seed=spec.verify.noise.seed)
-    law = build_law(spec.learning, base_dir=base, t=t, dt=dt, reference=reference, variables=values)
+    from .plant_sets import build_plant_set
+
+    plant_set = build_plant_set(spec, loop, variables=values)
+    synthesis = None
+    if _synthesised(spec.learning):
+        law, synthesis = synthesise_law(spec.learning, loop=loop, plant_set=plant_set, samples=samples)
+    else:
+        law = build_law(spec.learning, base_dir=base, t=t, dt=dt, reference=reference, variables=values)
     _check_law(law, loop, samples)
     return Design(spec=spec, loop=loop, actual_loop=actual_loop, law=law, t=t, reference=reference,
-                  disturbances=disturbances)
+                  disturbances=disturbances, plant_set=plant_set, synthesis=synthesis)
+
+
+def _synthesised(learning) -> bool:
+    """Laws whose gains come from a convex program (or a closed form) on the design model or set."""
+    return learning.law in ("robust_eta", "target", "fir", "norm_optimal", "constrained") or (
+        learning.law == "lifted" and learning.structure is not None)
+
+
+def synthesise_law(learning, *, loop: TwoDofLoop, plant_set, samples: int):
+    """Synthesise the law a ``learning`` section asks for, on the design loop and the plant set.
+
+    Returns
+    -------
+    (LearningLaw, result or None)
+        The law, and the synthesis result (None for the norm-optimal laws, which are closed
+        forms of the design model).
+    """
+    from .ilc import LearningProblem
+    from .laws import PType
+
+    nominal = LearningProblem(loop=loop, samples=samples)
+    delay = nominal.relative_degree if learning.delay is None else learning.delay
+    covered = [] if plant_set is None else [LearningProblem(loop=other, samples=samples) for other in plant_set.covered]
+    problems = [nominal, *covered]
+    law_name = learning.law
+    if law_name == "norm_optimal":
+        from .laws.norm_optimal import NormOptimal
+
+        return NormOptimal(qe=learning.qe, s=learning.s, r=learning.r, delay=learning.delay), None
+    if law_name == "constrained":
+        from .laws.constrained import ConstrainedNormOptimal
+
+        b = learning.bounds
+        return ConstrainedNormOptimal(
+            qe=learning.qe, s=learning.s, r=learning.r, delay=learning.delay,
+            u_ff_lower=None if b.u_ff is None else b.u_ff.lower, u_ff_upper=None if b.u_ff is None else b.u_ff.upper,
+            rate_max=b.rate, total_lower=None if b.total is None else b.total.lower,
+            total_upper=None if b.total is None else b.total.upper), None
+    if law_name == "robust_eta":
+        from .synthesis.robust import robust_eta
+
+        vertices = [problem.lifted(delay).first_markov for problem in problems]
+        result = robust_eta(vertices, objective=learning.objective)
+        return PType(eta=np.asarray(result.eta), delay=learning.delay), result
+    if law_name == "target":
+        from .synthesis.robust import design_target, eta_from_target
+
+        hhat = nominal.lifted(delay).first_markov
+        sigma_m = 0.0 if plant_set is None or plant_set.sigma_m is None else plant_set.sigma_m
+        if learning.F is not None:
+            F = np.asarray(learning.F, dtype=float) * (np.eye(hhat.shape[0]) if np.ndim(learning.F) == 0 else 1)
+            result = eta_from_target(hhat, F, sigma_m=sigma_m)
+        else:
+            result = design_target(hhat, sigma_m=sigma_m, noise_weight=learning.design.noise_weight,
+                                   structure=learning.design.structure)
+        return PType(eta=np.asarray(result.eta), delay=learning.delay), result
+    if law_name == "lifted":
+        from .laws import LiftedMatrix
+        from .synthesis.lifted import lifted_matrix
+
+        lifted = [problem.lifted(delay) for problem in problems]
+        result = lifted_matrix([item.H for item in lifted], structure=learning.structure,
+                               bandwidth=learning.bandwidth, noise_weight=learning.noise_weight,
+                               block=(loop.nu, loop.ny))
+        return LiftedMatrix(A=np.asarray(result.A), delay=learning.delay), result
+    if law_name == "fir":
+        from .laws.fir import FirLaw
+        from .laws.q_filter import ZeroPhaseLowPass
+        from .synthesis.fir import fir_filter
+
+        q = None if learning.q_filter is None else ZeroPhaseLowPass(cutoff=learning.q_filter.cutoff,
+                                                                     order=learning.q_filter.order)
+        result = fir_filter([problem.lifted(delay) for problem in problems], taps_before=learning.taps_before,
+                            taps_after=learning.taps_after, frequencies=learning.frequencies, q_filter=q)
+        return FirLaw(taps=np.asarray(result.taps), taps_before=result.taps_before, q=q, delay=learning.delay), result
+    raise SpecError(f"unknown synthesised law {law_name!r}", path="learning.law")
 
 
 def _check_law(law: LearningLaw, loop: TwoDofLoop, samples: int) -> None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import difflib
 import hashlib
+import keyword
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -242,10 +243,11 @@ def _variables(value: Any) -> dict[str, float]:
         raise PydanticCustomError("variables", "expected a mapping of variable names to numbers, e.g. {{mass: 1.0}}")
     out = {}
     for name, number in value.items():
-        if not isinstance(name, str) or not name.isidentifier() or name in ("t", "k") or name in expr.FUNCTIONS \
-                or name in expr.CONSTANTS:
-            raise PydanticCustomError("variables", "expected a variable name (letters, digits, _; not t, k or a "
-                                      "function or constant name), got {name!r}", {"name": name})
+        if not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name) or name in ("t", "k") \
+                or name in expr.FUNCTIONS or name in expr.CONSTANTS:
+            raise PydanticCustomError("variables", "expected a variable name (letters, digits, _; not t, k, a "
+                                      "Python keyword or a function or constant name), got {name}",
+                                      {"name": repr(name)})
         out[name] = _number(number)
     return out
 
@@ -299,12 +301,100 @@ class QFilterSpec(SpecModel):
 
 
 class LiftedSpec(SpecModel):
+    """A lifted learning matrix: given (``A``) or synthesised by an SDP (``structure``)."""
+
     law: Literal["lifted"]
-    A: Matrix | CsvSignal
+    A: Matrix | CsvSignal | None = None
+    structure: Literal["full", "causal", "banded", "toeplitz"] | None = None
+    bandwidth: Annotated[int, Field(ge=0), BeforeValidator(_integer)] | None = None
+    noise_weight: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+    delay: Delay = None
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        if (self.A is None) == (self.structure is None):
+            raise PydanticCustomError("lifted", "expected exactly one of A (a given matrix) or structure "
+                                      "(synthesise A: full, causal, banded or toeplitz)")
+        if self.structure in ("banded", "toeplitz") and self.bandwidth is None:
+            raise PydanticCustomError("lifted", "structure {structure} needs a bandwidth",
+                                      {"structure": self.structure})
+        return self
+
+
+class RobustEtaSpec(SpecModel):
+    """Per-sample MIMO gain minimising the robust rate over the plant set (LMI / SDP)."""
+
+    law: Literal["robust_eta"]
+    objective: Literal["spectral_radius", "singular_value"] = "spectral_radius"
     delay: Delay = None
 
 
-TargetSpec = Annotated[Union[PTypeSpec, PreviousFeedbackSpec, QFilterSpec, LiftedSpec],
+class TargetDesignSpec(SpecModel):
+    structure: Literal["scalar", "diagonal", "symmetric"] = "scalar"
+    noise_weight: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+
+
+class TargetSpec_(SpecModel):
+    """eta = hhat^-1 (I - F) for target per-sample iteration dynamics F (5.22)-(5.24)."""
+
+    law: Literal["target"]
+    F: Gain | None = None
+    design: TargetDesignSpec | None = None
+    delay: Delay = None
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        if (self.F is None) == (self.design is None):
+            raise PydanticCustomError("target", "expected exactly one of F (the target dynamics) or design "
+                                      "(choose F trading robust rate against noise)")
+        return self
+
+
+class FirSpec(SpecModel):
+    """Non-causal FIR learning filter designed on a frequency grid (SOCP): long trials."""
+
+    law: Literal["fir"]
+    taps_before: Annotated[int, Field(ge=0, le=500), BeforeValidator(_integer)]
+    taps_after: Annotated[int, Field(ge=0, le=500), BeforeValidator(_integer)]
+    frequencies: Annotated[int, Field(ge=16, le=20000), BeforeValidator(_integer)] = 512
+    q_filter: QFilterOptions | None = None
+    delay: Delay = None
+
+
+class NormOptimalSpec(SpecModel):
+    """u_{k+1} minimising ||e_{k+1}||_Qe^2 + ||u_{k+1} - u_k||_S^2 + ||u_{k+1}||_R^2."""
+
+    law: Literal["norm_optimal"]
+    qe: Positive = 1.0
+    s: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+    r: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+    delay: Delay = None
+
+
+class InputRange(SpecModel):
+    lower: Number | None = None
+    upper: Number | None = None
+
+
+class ConstraintSpec(SpecModel):
+    u_ff: InputRange | None = None
+    rate: Annotated[float, Field(gt=0), BeforeValidator(_number)] | None = None
+    total: InputRange | None = None
+
+
+class ConstrainedSpec(SpecModel):
+    """Norm-optimal update as a QP with bounds on u_ff, its rate and the total input (OSQP)."""
+
+    law: Literal["constrained"]
+    qe: Positive = 1.0
+    s: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+    r: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+    bounds: ConstraintSpec
+    delay: Delay = None
+
+
+TargetSpec = Annotated[Union[PTypeSpec, PreviousFeedbackSpec, QFilterSpec, LiftedSpec, RobustEtaSpec,
+                             TargetSpec_, FirSpec, NormOptimalSpec],
                        Field(discriminator="law")]
 
 
@@ -327,7 +417,7 @@ class ConstantRegressor(_Regressor):
 class PolynomialRegressor(_Regressor):
     kind: Literal["polynomial"]
     degree: Annotated[int, Field(ge=1, le=20), BeforeValidator(_integer)]
-    include_constant: bool = False
+    include_constant: Boolean = False
 
 
 class ExponentialRegressor(_Regressor):
@@ -381,9 +471,28 @@ RegressorSpec = Annotated[
     Field(discriminator="kind")]
 
 
+def _bound_value(value: Any):
+    """A number or a list of numbers (no quoted numbers, no booleans)."""
+    if isinstance(value, (list, tuple)):
+        return _number_list(value)
+    return _number(value)
+
+
+BoundValue = Annotated[Union[float, tuple[float, ...]], BeforeValidator(_bound_value)]
+
+
+def _boolean(value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise PydanticCustomError("boolean", "expected true or false")
+    return value
+
+
+Boolean = Annotated[bool, BeforeValidator(_boolean)]
+
+
 class RangeSpec(SpecModel):
-    lower: Union[float, tuple[float, ...], None] = None
-    upper: Union[float, tuple[float, ...], None] = None
+    lower: BoundValue | None = None
+    upper: BoundValue | None = None
 
 
 class BoundsSpec(SpecModel):
@@ -400,13 +509,66 @@ class ParameterisedSpec(SpecModel):
     regularisation: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
 
 
-LearningSpec = Annotated[Union[PTypeSpec, PreviousFeedbackSpec, QFilterSpec, LiftedSpec, ParameterisedSpec],
+LearningSpec = Annotated[Union[PTypeSpec, PreviousFeedbackSpec, QFilterSpec, LiftedSpec, RobustEtaSpec,
+                               TargetSpec_, FirSpec, NormOptimalSpec, ConstrainedSpec, ParameterisedSpec],
                          Field(discriminator="law")]
+
+
+# ---------------------------------------------------------------------------------------------
+# Plant sets
+# ---------------------------------------------------------------------------------------------
+
+class VertexSet(SpecModel):
+    """The plant set is the convex hull of a list of vertex plants (the design plant apart)."""
+
+    kind: Literal["vertices"]
+    plants: Annotated[tuple[LtiModel, ...], Field(min_length=1)]
+    samples: Annotated[int, Field(ge=0, le=200), BeforeValidator(_integer)] = 10
+    seed: Annotated[int, Field(ge=0), BeforeValidator(_integer)] = 0
+
+
+def _intervals(value: Any) -> dict[str, tuple[float, float]]:
+    if not isinstance(value, dict) or not value:
+        raise PydanticCustomError("intervals", "expected a mapping of task variables to [low, high]")
+    out = {}
+    for name, pair in value.items():
+        if not isinstance(pair, (list, tuple)) or len(pair) != 2:
+            raise PydanticCustomError("intervals", "expected [low, high] for {name}", {"name": name})
+        low, high = _number(pair[0]), _number(pair[1])
+        if not low <= high:
+            raise PydanticCustomError("intervals", "expected low <= high for {name}, got [{low}, {high}]",
+                                      {"name": name, "low": low, "high": high})
+        out[str(name)] = (low, high)
+    return out
+
+
+class IntervalSet(SpecModel):
+    """Interval parameters (task variables in plant coefficients), gridded for the certificate."""
+
+    kind: Literal["interval"]
+    parameters: Annotated[dict[str, tuple[float, float]], BeforeValidator(_intervals)]
+    grid: Annotated[int, Field(ge=2, le=20), BeforeValidator(_integer)] = 3
+    samples: Annotated[int, Field(ge=0, le=200), BeforeValidator(_integer)] = 10
+    seed: Annotated[int, Field(ge=0), BeforeValidator(_integer)] = 0
+
+
+class MultiplicativeSet(SpecModel):
+    """h_m = (I + Delta) hhat_m with ||Delta||_2 <= sigma_m (output multiplicative, (5.23))."""
+
+    kind: Literal["multiplicative"]
+    sigma_m: Annotated[float, Field(ge=0, lt=1), BeforeValidator(_number)]
+    samples: Annotated[int, Field(ge=0, le=200), BeforeValidator(_integer)] = 10
+    seed: Annotated[int, Field(ge=0), BeforeValidator(_integer)] = 0
+
+
+UncertaintySpec = Annotated[Union[VertexSet, IntervalSet, MultiplicativeSet], Field(discriminator="kind")]
 
 
 class NoiseSpec(SpecModel):
     output_std: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
     seed: Annotated[int, Field(ge=0), BeforeValidator(_integer)] = 0
+    #: Monte Carlo batch: this many further seeded runs, compared with the predicted covariance.
+    runs: Annotated[int, Field(ge=0, le=1000), BeforeValidator(_integer)] = 0
 
 
 class GeneralisationSpec(SpecModel):
@@ -444,6 +606,7 @@ class DesignSpec(SpecModel):
     structure: Literal["feedforward", "prefilter"] = "feedforward"
     task: TaskSpec
     learning: LearningSpec
+    uncertainty: UncertaintySpec | None = None
     verify: VerifySpec = VerifySpec()
 
     # Provenance, filled by load(): not spec keys.
@@ -462,13 +625,16 @@ class DesignSpec(SpecModel):
 
 
 _PROVENANCE = {"source_path", "sha256"}
+#: Custom error kinds whose message already shows the offending value.
+_SELF_CONTAINED = {"expression", "variables", "intervals", "lifted", "target"}
 
 
 def _tag_models() -> dict[str, type[SpecModel]]:
     """Discriminator value -> section model (``transfer_function`` -> TransferFunctionModel)."""
     tags = {}
     for model in (TransferFunctionModel, StateSpaceModel, PTypeSpec, PreviousFeedbackSpec, QFilterSpec,
-                  LiftedSpec, ParameterisedSpec):
+                  LiftedSpec, ParameterisedSpec, RobustEtaSpec, TargetSpec_, FirSpec, NormOptimalSpec,
+                  ConstrainedSpec, VertexSet, IntervalSet, MultiplicativeSet):
         key = "kind" if "kind" in model.model_fields else "law"
         (value,) = model.model_fields[key].annotation.__args__
         tags[value] = model
@@ -486,14 +652,18 @@ _UNION_KEYS = {
     "plant": ("kind", ["transfer_function", "state_space"]),
     "feedback": ("kind", ["transfer_function", "state_space"]),
     "actual": ("kind", ["transfer_function", "state_space"]),
-    "learning": ("law", ["p_type", "previous_feedback", "q_filter", "lifted", "parameterised"]),
-    "target": ("law", ["p_type", "previous_feedback", "q_filter", "lifted"]),
+    "learning": ("law", ["p_type", "previous_feedback", "q_filter", "lifted", "robust_eta", "target", "fir",
+                         "norm_optimal", "constrained", "parameterised"]),
+    "target": ("law", ["p_type", "previous_feedback", "q_filter", "lifted", "robust_eta", "target", "fir",
+                       "norm_optimal"]),
+    "uncertainty": ("kind", ["vertices", "interval", "multiplicative"]),
 }
 _SIGNAL_KEYS = {"reference", "output", "input"}
 #: Keys whose value is one nested section model.
 _SECTION_MODELS = {"task": TaskSpec, "disturbance": DisturbanceSpec, "verify": VerifySpec,
                    "noise": NoiseSpec, "q_filter": QFilterOptions, "bounds": BoundsSpec, "theta": RangeSpec,
-                   "u": RangeSpec, "generalisation": GeneralisationSpec, "published": PublishedSpec}
+                   "u": RangeSpec, "generalisation": GeneralisationSpec, "published": PublishedSpec,
+                   "design": TargetDesignSpec, "u_ff": InputRange, "total": InputRange}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -647,7 +817,7 @@ def _format_one(item: dict) -> str:
         hint = f"; did you mean {close[0]!r}?" if close else ""
         listing = f" (valid keys: {', '.join(valid)})" if valid else ""
         return f"{path}: unknown key{hint}{listing}"
-    if kind == "expression":
+    if kind in _SELF_CONTAINED:
         return f"{path}: {item['msg']}"
     return f"{path}: {_expected(kind, ctx, item['msg'])}, got {_shown(value)}"
 

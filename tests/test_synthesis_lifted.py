@@ -155,24 +155,33 @@ def test_mimo_block_causal():
 
 
 def test_noise_weight_trades_bound_for_noise(two_plants):
-    """Larger noise weight: smaller trace(A W A'), larger bound (Pareto front of a convex program)."""
-    results = [lifted_matrix(two_plants, noise_weight=w) for w in (0.0, 0.005, 0.05)]
+    """Larger noise weight: smaller trace(A W A'), larger bound. For weights w1 < w2, optimality
+    of each design against the other's A gives t(w2) <= t(w1) and g(w2) >= g(w1); the weights
+    are chosen (by a scan) where both change clearly: g = 0.195, 0.337, 0.900."""
+    baseline = lifted_matrix(two_plants)
+    results = [lifted_matrix(two_plants, noise_weight=w) for w in (0.001, 0.015, 0.1)]
     traces = [np.trace(r.A @ r.A.T) for r in results]  # W = I
     np.testing.assert_allclose([r.noise_term for r in results], traces, rtol=1e-10)
     bounds = [r.bound for r in results]
-    assert traces[0] > traces[1] + 1e-3 > traces[2] + 2e-3
-    assert bounds[0] < bounds[1] - 1e-4 < bounds[2] - 2e-4
+    assert traces[0] <= np.trace(baseline.A @ baseline.A.T) + 1e-6
+    assert bounds[0] >= baseline.bound - 1e-7
+    assert traces[0] > traces[1] + 1.0 > traces[2] + 2.0
+    assert bounds[0] < bounds[1] - 0.1 < bounds[2] - 0.2
     for r in results:
         np.testing.assert_allclose(r.objective, r.bound + r.noise_weight * r.noise_term, rtol=1e-12)
 
 
 def test_noise_covariance_is_used(two_plants):
-    """A given W enters as trace(A W A'): noise only on the last samples leaves the rest alone."""
+    """A given W enters as trace(A W A'): the W-weighted design is optimal for the W-weighted
+    objective, at least as good there as the design made with W = I, and differs from it."""
+    weight = 0.03
     W = np.diag(np.r_[np.full(N - 2, 1e-3), 1.0, 1.0])
-    design = lifted_matrix(two_plants, noise_weight=0.05, noise_covariance=W)
+    design = lifted_matrix(two_plants, noise_weight=weight, noise_covariance=W)
     np.testing.assert_allclose(design.noise_term, np.trace(design.A @ W @ design.A.T), rtol=1e-10)
-    plain = lifted_matrix(two_plants, noise_weight=0.05)
-    assert np.trace(design.A @ W @ design.A.T) < np.trace(plain.A @ W @ plain.A.T)
+    plain = lifted_matrix(two_plants, noise_weight=weight)
+    plain_objective = plain.bound + weight * np.trace(plain.A @ W @ plain.A.T)
+    assert design.objective <= plain_objective + 1e-6
+    assert np.linalg.norm(design.A - plain.A) > 0.1
 
 
 def test_solver_by_size_scs_above_clarabel_limit():
@@ -229,6 +238,7 @@ def test_bad_structure_lists_valid_ones():
         ({"solver": "OSQP"}, SpecError, "solver: expected one of CLARABEL, SCS"),
         ({"max_samples": 0}, SpecError, "max_samples"),
         ({"solver_options": {"verbose": True}}, SpecError, "solver_options"),
+        ({"solver_options": {"no_such_setting": 1}}, SpecError, "solver_options: CLARABEL rejected"),
     ],
 )
 def test_bad_arguments(options, error, match):
@@ -261,3 +271,5 @@ def test_bad_status_becomes_solver_failure(two_plants):
     with pytest.raises(SolverFailure, match="status") as info:
         lifted_matrix(two_plants, solver="SCS", solver_options={"max_iters": 2})
     assert "SCS" in str(info.value) and "CLARABEL" in str(info.value)
+    with pytest.raises(SolverFailure, match="status 'user_limit'.*solver='SCS'"):
+        lifted_matrix(two_plants, solver="CLARABEL", solver_options={"max_iter": 1})

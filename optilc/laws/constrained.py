@@ -26,25 +26,35 @@ no measurement noise, so the total input of the next trial is predicted exactly 
 model by ``u_tot,k+1 = u_tot,k + T_u (u_ff,k+1 - u_ff,k)``, with ``u_tot,k`` the *measured*
 total input of trial k (``trial.u``) and ``T_u`` the lifted lower-triangular Toeplitz matrix of
 the Markov parameters of the input sensitivity ``S_i = (I + K G)^{-1}``
-(:func:`input_sensitivity`, python-control ``feedback(I, K G)``). The loop forbids direct
-feedthrough in both G and K, so ``K G`` is strictly proper and the first Markov block of
+(:func:`input_sensitivity`, python-control ``feedback(I, K G)``). The loop refuses direct
+feedthrough in G and K together, so ``K G`` is strictly proper and the first Markov block of
 ``S_i`` is ``I``. Measurement noise makes the prediction miss by
 ``(I + K G)^{-1} K (n_k - n_{k+1})``; a plant other than the design model by the model error.
 ``T_u`` has ``N`` block rows (every sample of the next trial, including the last d, whose
 u_ff is not learned but whose feedback still responds) and ``n`` block columns.
 
-Formulation
------------
+Formulations
+------------
 The QP is solved in the shifted variable ``v = u_k + du = u_{k+1}`` on the window (the same
 QP): when learning converges, the previous trial's solution is then the right starting point,
-and the u_ff bounds are constant. This module uses the *condensed* formulation: the variable
-is v alone, ``P = 2 (qe H'H + (s + r) I)`` is a dense n x n matrix (stored sparse, upper
-triangle) and the total-input rows are the dense ``T_u``. It is set up once per experiment
-(``init``); every update changes only ``q`` and the bounds ``l, u`` (they depend on u_k, e_k
-and the measured total input) and warm-starts OSQP [OSQP]_ from the previous solution. The
-dense matrices limit it to windows of :data:`optilc.analysis.DENSE_LIMIT` samples x
-channels; longer windows are refused (a sparse, non-condensed state-space formulation would
-scale further: DESIGN.md, OSQP facts; it is not implemented).
+and the u_ff bounds are constant. It is set up once per experiment (``init``, constant ``P``
+and constraint matrix); every update changes only ``q`` and the bounds ``l, u`` (they depend
+on u_k, e_k and the measured total input) and warm-starts OSQP [OSQP]_ from the previous
+solution.
+
+- *condensed* (``formulation="condensed"``): the variable is v alone,
+  ``P = 2 (qe H'H + (s + r) I)`` is a dense n x n matrix (stored sparse, upper triangle) and
+  the total-input rows are the dense ``T_u``. Fewest variables and fewest ADMM iterations, but
+  dense: refused above :data:`optilc.analysis.DENSE_LIMIT` samples x channels.
+- *sparse* (``formulation="sparse"``): non-condensed, with the closed loop's state-space model
+  (:func:`closed_loop_matrices`). The variables are v, the state deviations ``dz(1 .. N-1)``
+  that ``du`` causes and the predicted error ``p(d .. N-1)``; the dynamics and the output
+  equation are equality rows, P is diagonal, and every matrix has O(N) non-zeros, so the
+  set-up and each solve grow about linearly with N (DESIGN.md, OSQP facts). It never forms H.
+- *auto* (default): condensed up to ``DENSE_LIMIT``, sparse above.
+
+Both give the same QP, hence the same solution (to OSQP's tolerance; polished solutions with
+active bounds agree to round-off).
 
 References
 ----------
@@ -66,10 +76,14 @@ from ..errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
 from .base import LearningLaw, LinearLearning, Workspace, shift_back
 from .norm_optimal import NormOptimal
 
-__all__ = ["ConstrainedNormOptimal", "input_sensitivity"]
+__all__ = ["ConstrainedNormOptimal", "closed_loop_matrices", "input_sensitivity"]
 
 #: Constraint groups, in the order they are stacked in the QP.
 GROUPS = ("u_ff", "rate", "total")
+
+#: QP formulations: "condensed" (variable u_ff only, dense matrices, up to DENSE_LIMIT),
+#: "sparse" (state-space, non-condensed, any length), "auto" (condensed up to DENSE_LIMIT).
+FORMULATIONS = ("auto", "condensed", "sparse")
 
 #: Spec keys of each group (``learning.bounds`` of a ``constrained`` law); messages name these.
 SPEC_KEYS = {"u_ff": "learning.bounds.u_ff", "rate": "learning.bounds.rate",
@@ -103,6 +117,10 @@ class ConstrainedNormOptimal(LearningLaw):
         Bounds on the total controller output ``u_ff + u_fb`` of the next trial at every
         sample, predicted through the design loop from the measured total input of this trial
         (module docstring). They need the ``trial`` record in :meth:`update`.
+    formulation : {"auto", "condensed", "sparse"}
+        How the QP is written for OSQP (module docstring): "condensed" (dense, windows up to
+        ``DENSE_LIMIT`` samples x channels), "sparse" (state space, any length) or "auto"
+        (condensed up to ``DENSE_LIMIT``, sparse above).
     eps : float
         OSQP absolute and relative tolerance.
     max_iter : int
@@ -132,6 +150,7 @@ class ConstrainedNormOptimal(LearningLaw):
     rate_max: float | None = None
     total_lower: float | None = None
     total_upper: float | None = None
+    formulation: str = "auto"
     eps: float = 1e-9
     max_iter: int = 50000
     name = "constrained"
@@ -154,6 +173,9 @@ class ConstrainedNormOptimal(LearningLaw):
         object.__setattr__(self, "eps", eps)
         if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, (int, np.integer)) or self.max_iter < 1:
             raise SpecError(f"max_iter: expected a positive integer, got {self.max_iter!r}")
+        if self.formulation not in FORMULATIONS:
+            raise SpecError(f"expected one of {', '.join(FORMULATIONS)}, got {self.formulation!r}",
+                            path="learning.formulation")
 
     # -- the interface ----------------------------------------------------------------------
 
@@ -170,27 +192,27 @@ class ConstrainedNormOptimal(LearningLaw):
         return tuple(group for group in GROUPS if present[group])
 
     def init(self, problem) -> Workspace:
-        """Set up the QP once: dense H, T_u and the sparse OSQP problem with constant P.
+        """Set up the QP once (constant P and constraint matrix); updates change only q, l, u.
 
         Raises
         ------
         SpecError
-            A window above ``DENSE_LIMIT`` samples x channels (path ``task.samples``), or a
-            delay not shorter than the trial.
+            ``formulation="condensed"`` with a window above ``DENSE_LIMIT`` samples x channels
+            (path ``task.samples``), or a delay not shorter than the trial.
         """
         workspace = self._workspace(problem, self.delay)
         d, n = workspace.delay, workspace.window
-        lifted = problem.lifted(d)
-        if analysis.is_long(lifted):
+        long = analysis.is_long(problem.lifted(d))
+        if self.formulation == "condensed" and long:
             raise SpecError(
-                f"constrained norm-optimal learning solves a condensed QP: its variable is the whole "
-                f"window of u_ff, so the Hessian H'QeH ({n * lifted.nu} x {n * lifted.nu}) and the "
+                f"the condensed QP of constrained norm-optimal learning has the whole window of u_ff "
+                f"as its variable, so its Hessian H'QeH ({n * problem.nu} x {n * problem.nu}) and the "
                 f"total-input map (I + K G)^-1 are dense lifted matrices, limited to "
-                f"{analysis.DENSE_LIMIT} samples x channels; got a {n}-sample window ({lifted.nu} "
-                f"inputs, {lifted.ny} outputs). The sparse (state-space, non-condensed) formulation "
-                "for long trials is not implemented yet: shorten the task or use p_type",
-                path="task.samples")
-        qp = _CondensedQP(self, problem, d, n)
+                f"{analysis.DENSE_LIMIT} samples x channels; got a {n}-sample window ({problem.nu} "
+                f"inputs, {problem.ny} outputs): use formulation 'sparse' (or 'auto', which picks it "
+                "for long windows) or shorten the task", path="task.samples")
+        sparse = self.formulation == "sparse" or (self.formulation == "auto" and long)
+        qp = (_SparseQP if sparse else _CondensedQP)(self, problem, d, n)
         workspace.data.update(qp=qp, solves=0, last=None)
         return workspace
 
@@ -223,7 +245,7 @@ class ConstrainedNormOptimal(LearningLaw):
             OSQP did not reach "solved" on a feasible problem, or returned a non-finite or
             bound-violating result; the message gives the status and a hint.
         """
-        qp: _CondensedQP = workspace.data["qp"]
+        qp: _QP = workspace.data["qp"]
         u = _check_signal(u, workspace.samples, qp.nu, "u")
         e = _check_signal(e, workspace.samples, qp.ny, "e")
         base = None
@@ -248,26 +270,31 @@ class ConstrainedNormOptimal(LearningLaw):
         Returns
         -------
         dict
-            ``{"active": {group: count}, "iterations": int, "solve_time": float}`` plus
-            ``"active_indices"`` (per group, ``(side, sample, channel)`` of each active bound;
-            for "rate" the sample is i of the step ``u(i+1) - u(i)``), ``"status"``,
-            ``"objective"`` and ``"warm_started"``. Before the first update (trial 0) the
-            counts are empty and the numbers zero.
+            ``{"active": {group: count}, "iterations": int, "solve_time": float}`` (seconds,
+            OSQP update and solve) plus ``"active_indices"`` (per group, ``(side, sample,
+            channel)`` of each active bound; for "rate" the sample is i of the step
+            ``u(i+1) - u(i)``), ``"status"``, ``"objective"`` (the QP's cost at the solution),
+            ``"warm_started"`` and ``"formulation"`` ("condensed" or "sparse"). Before the first
+            update (trial 0) the counts are empty and the numbers zero.
         """
         last = workspace.data.get("last")
+        formulation = workspace.data["qp"].formulation
         if last is None:
             return {"active": {}, "active_indices": {}, "iterations": 0, "solve_time": 0.0,
-                    "status": None, "objective": None, "warm_started": False}
+                    "status": None, "objective": None, "warm_started": False, "formulation": formulation}
         return {"active": dict(last.active), "active_indices": dict(last.active_indices),
                 "iterations": last.iterations, "solve_time": last.solve_time, "status": last.status,
-                "objective": last.objective, "warm_started": last.warm_started}
+                "objective": last.objective, "warm_started": last.warm_started,
+                "formulation": formulation}
 
     def linear_model(self, problem) -> LinearLearning:
         """The *unconstrained* norm-optimal law's lifted model, ``u <- Q (u + A e)``.
 
         The certificate computed from it covers the unconstrained law only: the bounds are not
         covered. While no bound is active the update is this linear map; an active bound makes
-        the update a (piecewise affine) projection, which this model does not describe.
+        the update a (piecewise affine) projection, which this model does not describe. Like
+        :class:`~optilc.laws.norm_optimal.NormOptimal` it needs the dense lifted H, so it is
+        refused above ``DENSE_LIMIT`` even though the sparse QP itself runs there.
         """
         return self.unconstrained.linear_model(problem)
 
@@ -276,7 +303,7 @@ class ConstrainedNormOptimal(LearningLaw):
                 "bounds": {"u_ff": {"lower": self.u_ff_lower, "upper": self.u_ff_upper},
                            "rate": self.rate_max,
                            "total": {"lower": self.total_lower, "upper": self.total_upper}},
-                "groups": list(self.groups()), "solver": "osqp", "formulation": "condensed",
+                "groups": list(self.groups()), "solver": "osqp", "formulation": self.formulation,
                 "eps": self.eps, "max_iter": int(self.max_iter)}
 
 
@@ -308,9 +335,9 @@ def input_sensitivity(loop):
 
 @dataclass(frozen=True)
 class _Rows:
-    """One constraint group: ``lower <= matrix @ v + offset <= upper`` (offset set per trial)."""
+    """One constraint group: ``lower <= matrix @ x + offset <= upper`` (offset set per trial)."""
 
-    matrix: object  # scipy.sparse csc matrix, (rows, n*nu)
+    matrix: object  # scipy.sparse csr matrix, (rows, variables)
     lower: np.ndarray
     upper: np.ndarray
 
@@ -327,39 +354,81 @@ class _Solution:
     warm_started: bool
 
 
-class _CondensedQP:
-    """The OSQP problem of one experiment in the variable ``v = u_{k+1}`` on the window."""
+class _QP:
+    """The OSQP problem of one experiment; its first ``n * nu`` variables are ``v = u_{k+1}``.
+
+    A formulation (subclass) gives the variables' size, the constant Hessian ``P``, the group
+    rows, an optional block of equalities ``E x = b`` and how ``q``, ``b`` and the row offsets
+    follow from this trial's data. Everything else (OSQP set-up, warm start, checks, active
+    sets, infeasibility diagnosis) is shared.
+    """
+
+    formulation = ""
 
     def __init__(self, law: ConstrainedNormOptimal, problem, delay: int, window: int):
         import osqp
         import scipy.sparse as sparse
 
         self.law, self.delay, self.window, self.samples = law, delay, window, problem.samples
-        self.nu, self.ny = problem.nu, problem.ny
-        self.dt = problem.dt
+        self.nu, self.ny, self.dt = problem.nu, problem.ny, problem.dt
         self.groups = law.groups()
-        self.H = problem.lifted(delay).H
-        size = window * self.nu
-        qe, s, r = float(law.qe), float(law.s), float(law.r)
-        hessian = 2.0 * (qe * (self.H.T @ self.H) + (s + r) * np.eye(size))
+        self.window_size = window * self.nu
+        P = self._build(problem)  # sets size, equality and total-row data
         self.rows = {group: getattr(self, f"_{group}_rows")(problem) for group in self.groups}
-        matrices = [rows.matrix for rows in self.rows.values()] or [sparse.csc_matrix((0, size))]
-        A = sparse.vstack(matrices, format="csc")
-        lower, upper = self._stacked({group: 0.0 for group in self.groups})
-        self.solver = osqp.OSQP()
-        self.solver.setup(sparse.triu(sparse.csc_matrix(hessian), format="csc"), np.zeros(size), A,
-                          lower, upper, eps_abs=law.eps, eps_rel=law.eps, max_iter=int(law.max_iter),
-                          polishing=True, warm_starting=True, adaptive_rho_interval=25, verbose=False)
+        blocks = [rows.matrix for rows in self.rows.values()]
+        if self.equality is not None:
+            blocks.append(self.equality)
+        A = sparse.vstack(blocks or [sparse.csr_matrix((0, self.size))], format="csc")
         self.constraints = A.shape[0]
+        lower, upper = self._bounds({group: 0.0 for group in self.groups}, self._zero_rhs())
+        self.solver = osqp.OSQP()
+        self.solver.setup(sparse.triu(P, format="csc"), np.zeros(self.size), A, lower, upper,
+                          eps_abs=law.eps, eps_rel=law.eps, max_iter=int(law.max_iter), polishing=True,
+                          warm_starting=True, adaptive_rho_interval=25, verbose=False)
         self._last_x = self._last_y = None
 
-    # -- constraint rows (each acts on v, the window of u_{k+1}, time-major) -------------------
+    # -- what a formulation provides ----------------------------------------------------------
+
+    size: int
+    equality = None  # sparse (m_eq, size) or None
+
+    def _build(self, problem):
+        """Set ``size`` (and the equality block); return the constant Hessian P (sparse)."""
+        raise NotImplementedError
+
+    def _linear_cost(self, u_window: np.ndarray, e_window: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _equality_rhs(self, u_window: np.ndarray, e_window: np.ndarray) -> np.ndarray:
+        return np.zeros(0)
+
+    def _zero_rhs(self) -> np.ndarray:
+        return np.zeros(0 if self.equality is None else self.equality.shape[0])
+
+    def _predicted_error(self, x: np.ndarray, u_window: np.ndarray, e_window: np.ndarray) -> np.ndarray:
+        """``e_k - H du`` on the window, the next trial's error as the model predicts it."""
+        raise NotImplementedError
+
+    def _total_offset(self, u_window: np.ndarray, base: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _extend(self, matrix):
+        """Rows acting on v, padded with zero columns for the other variables (csr)."""
+        import scipy.sparse as sparse
+
+        rest = self.size - self.window_size
+        if rest == 0:
+            return sparse.csr_matrix(matrix)
+        return sparse.hstack([matrix, sparse.csr_matrix((matrix.shape[0], rest))], format="csr")
+
+    # -- constraint rows ----------------------------------------------------------------------
 
     def _u_ff_rows(self, problem) -> _Rows:
         import scipy.sparse as sparse
 
-        size = self.window * self.nu
-        return _Rows(sparse.identity(size, format="csc"), *_filled(self.law.u_ff_lower, self.law.u_ff_upper, size))
+        size = self.window_size
+        return _Rows(self._extend(sparse.identity(size, format="csr")),
+                     *_filled(self.law.u_ff_lower, self.law.u_ff_upper, size))
 
     def _rate_rows(self, problem) -> _Rows:
         """Steps ``v(i+1) - v(i)``, and ``u_k(n) - v(n-1)`` into the fixed tail when d > 0."""
@@ -370,22 +439,12 @@ class _CondensedQP:
         if n < self.samples:
             into_tail = sparse.csr_matrix(([-1.0], ([0], [n - 1])), shape=(1, n))
             steps = sparse.vstack([steps, into_tail])
-        matrix = sparse.kron(steps, sparse.identity(nu), format="csc")
+        matrix = sparse.kron(steps, sparse.identity(nu), format="csr")
         step = self.law.rate_max * self.dt
-        return _Rows(matrix, np.full(matrix.shape[0], -step), np.full(matrix.shape[0], step))
-
-    def _total_rows(self, problem) -> _Rows:
-        import scipy.sparse as sparse
-
-        from ..lifted import markov_parameters, toeplitz_blocks
-
-        markov = markov_parameters(input_sensitivity(problem.loop), self.samples)
-        self.T = toeplitz_blocks(markov, self.samples)[:, : self.window * self.nu]  # (N nu, n nu)
-        return _Rows(sparse.csc_matrix(self.T),
-                     *_filled(self.law.total_lower, self.law.total_upper, self.T.shape[0]))
+        return _Rows(self._extend(matrix), np.full(matrix.shape[0], -step), np.full(matrix.shape[0], step))
 
     def _offsets(self, u: np.ndarray, base: np.ndarray | None) -> dict:
-        """Per group, what the rows add to ``matrix @ v`` this trial (u_k, the measured total)."""
+        """Per group, what the rows add to ``matrix @ x`` this trial (u_k, the measured total)."""
         n, nu = self.window, self.nu
         offsets = {}
         for group in self.groups:
@@ -397,15 +456,13 @@ class _CondensedQP:
                     offset[-nu:] = u[n]
                 offsets[group] = offset
             else:  # total: u_tot,k+1 = u_tot,k + T_u (v - u_k)
-                offsets[group] = base.reshape(-1) - self.T @ u[:n].reshape(-1)
+                offsets[group] = self._total_offset(u[:n].reshape(-1), base.reshape(-1))
         return offsets
 
-    def _stacked(self, offsets: dict) -> tuple[np.ndarray, np.ndarray]:
-        if not self.groups:
-            return np.zeros(0), np.zeros(0)
-        lower = np.concatenate([rows.lower - offsets[g] for g, rows in self.rows.items()])
-        upper = np.concatenate([rows.upper - offsets[g] for g, rows in self.rows.items()])
-        return lower, upper
+    def _bounds(self, offsets: dict, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        lower = [rows.lower - offsets[g] for g, rows in self.rows.items()] + [rhs]
+        upper = [rows.upper - offsets[g] for g, rows in self.rows.items()] + [rhs]
+        return np.concatenate(lower), np.concatenate(upper)
 
     # -- one update ---------------------------------------------------------------------------
 
@@ -420,14 +477,13 @@ class _CondensedQP:
         e_window = shift_back(e, d, n).reshape(-1)
         self._check_tail(u)
         offsets = self._offsets(u, base)
-        lower, upper = self._stacked(offsets)
-        # Cost in v = u_k + du: qe||e + H u_k - H v||^2 + s||v - u_k||^2 + r||v||^2 = v'Pv/2 + q'v + c.
-        q = -2.0 * (qe * (self.H.T @ (e_window + self.H @ u_window)) + s * u_window)
+        rhs = self._equality_rhs(u_window, e_window)
+        lower, upper = self._bounds(offsets, rhs)
         start = time.perf_counter()
-        if self.groups:
-            self.solver.update(q=q, l=lower, u=upper)
+        if self.constraints:
+            self.solver.update(q=self._linear_cost(u_window, e_window), l=lower, u=upper)
         else:
-            self.solver.update(q=q)
+            self.solver.update(q=self._linear_cost(u_window, e_window))
         with _silenced_c_stdout():
             result = self.solver.solve(raise_error=False)
         elapsed = time.perf_counter() - start
@@ -436,26 +492,27 @@ class _CondensedQP:
             self._restart_from_last_solution()
             infeasible = status_val in (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
                                         osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
-            if infeasible or not self._feasible(self.groups, offsets):
-                raise self._infeasibility(result.info.status, offsets)
+            if infeasible or not self._feasible(self.groups, offsets, rhs):
+                raise self._infeasibility(result.info.status, offsets, rhs)
             raise SolverFailure(self._failure_message(result.info.status, int(result.info.iter)))
-        v = np.array(result.x, dtype=float)
-        if not np.all(np.isfinite(v)):
+        x = np.array(result.x, dtype=float)
+        if not np.all(np.isfinite(x)):
             raise SolverFailure("OSQP returned a non-finite feed-forward for the constrained norm-optimal "
                                 "update: check the weights and the design model for extreme values")
-        self._check_bounds_met(v, offsets)
-        self._last_x, self._last_y = v.copy(), np.array(result.y, dtype=float)
+        self._check_bounds_met(x, offsets)
+        self._last_x, self._last_y = x.copy(), np.array(result.y, dtype=float)
+        v = x[: self.window_size]
         du = v - u_window
-        predicted = e_window - self.H @ du
+        predicted = self._predicted_error(x, u_window, e_window)
         objective = qe * float(predicted @ predicted) + s * float(du @ du) + r * float(v @ v)
-        active, indices = self._active(v, offsets)
+        active, indices = self._active(x, offsets)
         return _Solution(u_window=v.reshape(n, self.nu), objective=objective, active=active,
                          active_indices=indices, status=result.info.status,
                          iterations=int(result.info.iter), solve_time=elapsed, warm_started=warm)
 
     def _restart_from_last_solution(self) -> None:
         """After a failed solve, start the next one from the last good solution (or zero)."""
-        x = self._last_x if self._last_x is not None else np.zeros(self.window * self.nu)
+        x = self._last_x if self._last_x is not None else np.zeros(self.size)
         y = self._last_y if self._last_y is not None else np.zeros(self.constraints)
         self.solver.warm_start(x=x, y=y)
 
@@ -468,10 +525,12 @@ class _CondensedQP:
         problems = []
         if "u_ff" in self.groups:
             lower, upper = _or_inf(self.law.u_ff_lower, -1), _or_inf(self.law.u_ff_upper, 1)
-            outside = np.flatnonzero(np.any((tail < lower - _slack(lower)) | (tail > upper + _slack(upper)), axis=1))
+            wrong = (tail < lower - _slack(lower)) | (tail > upper + _slack(upper))
+            outside = np.flatnonzero(np.any(wrong, axis=1))
             if outside.size:
-                problems.append(("u_ff", f"u_ff at sample {n + int(outside[0])} is "
-                                         f"{tail[outside[0]].tolist()}, outside {_describe('u_ff', self.law, self.dt)}"))
+                first = int(outside[0])
+                problems.append(("u_ff", f"u_ff at sample {n + first} is {tail[first].tolist()}, "
+                                         f"outside {_describe('u_ff', self.law, self.dt)}"))
         if "rate" in self.groups and tail.shape[0] > 1:
             step = self.law.rate_max * self.dt
             fast = np.flatnonzero(np.any(np.abs(np.diff(tail, axis=0)) > step + _slack(step), axis=1))
@@ -482,33 +541,33 @@ class _CondensedQP:
         if problems:
             error = InfeasibleDesign(
                 "; ".join(text for _, text in problems)
-                + f": the last {N - n} sample(s) of u_ff reach no output inside the trial (delay "
-                f"{self.delay}), so the law does not learn them and they keep the initial "
+                + f": u_ff in the last {_samples(N - n)} of the trial reaches no output inside it "
+                f"(delay {self.delay}), so the law does not learn it and it keeps the initial "
                 f"feed-forward u0; start from a u0 that meets the bounds there, or relax "
                 + _join(SPEC_KEYS[g] for g, _ in problems))
             error.groups = tuple((group,) for group, _ in problems)
             raise error
 
-    def _check_bounds_met(self, v: np.ndarray, offsets: dict) -> None:
+    def _check_bounds_met(self, x: np.ndarray, offsets: dict) -> None:
         """Reject a 'solved' result that violates a bound by more than VIOLATION_TOLERANCE."""
-        from ..synthesis.least_squares import VIOLATION_TOLERANCE, _relative_gap
+        from ..synthesis.least_squares import _relative_gap
 
         for group, rows in self.rows.items():
-            values = rows.matrix @ v + offsets[group]
+            values = rows.matrix @ x + offsets[group]
             worst = max(np.max(-_relative_gap(values - rows.lower, rows.lower), initial=-np.inf),
                         np.max(-_relative_gap(rows.upper - values, rows.upper), initial=-np.inf))
-            if worst > VIOLATION_TOLERANCE:
+            if worst > _violation_tolerance():
                 raise SolverFailure(
                     f"OSQP returned 'solved' but its feed-forward violates "
                     f"{_describe(group, self.law, self.dt)} by {worst:.2g} (relative): lower eps "
                     f"(now {self.law.eps:g}) or raise max_iter (now {self.law.max_iter})")
 
-    def _active(self, v: np.ndarray, offsets: dict) -> tuple[dict, dict]:
+    def _active(self, x: np.ndarray, offsets: dict) -> tuple[dict, dict]:
         from ..synthesis.least_squares import _gap
 
         active, indices = {}, {}
         for group, rows in self.rows.items():
-            values = rows.matrix @ v + offsets[group]
+            values = rows.matrix @ x + offsets[group]
             gap_lower, at_lower = _gap(values - rows.lower, rows.lower)
             gap_upper, at_upper = _gap(rows.upper - values, rows.upper)
             tagged = []
@@ -527,23 +586,28 @@ class _CondensedQP:
         else:
             hint = ("check the weights (s + r > 0 makes the QP strictly convex) and the design model "
                     "and bounds for extreme values")
-        return (f"the constrained norm-optimal update did not solve: OSQP stopped with status "
-                f"'{status}' after {iterations} iterations: {hint}")
+        return (f"the constrained norm-optimal update ({self.formulation} QP) did not solve: OSQP "
+                f"stopped with status '{status}' after {iterations} iterations: {hint}")
 
     # -- infeasibility diagnosis ---------------------------------------------------------------
 
-    def _infeasibility(self, status: str, offsets: dict) -> InfeasibleDesign:
+    def _infeasibility(self, status: str, offsets: dict, rhs: np.ndarray) -> InfeasibleDesign:
         """InfeasibleDesign naming the smallest combinations of groups that cannot hold."""
-        culprits = ()
+        tolerance = _violation_tolerance()
+        culprits, violations = (), {}
         for size in range(1, len(self.groups) + 1):
-            culprits = tuple(c for c in combinations(self.groups, size) if not self._feasible(c, offsets))
+            for combination in combinations(self.groups, size):
+                violation = self._least_violation(combination, offsets, rhs)
+                if violation is not None and violation > tolerance:
+                    violations[combination] = violation
+            culprits = tuple(c for c in combinations(self.groups, size) if c in violations)
             if culprits:
                 break
         if not culprits:
             error = InfeasibleDesign(
                 f"no feed-forward meets the bounds: OSQP reports '{status}', while a linear "
                 f"feasibility check finds {_join(_describe(g, self.law, self.dt) for g in self.groups)} "
-                f"feasible only to within its tolerance, so they are contradictory or nearly so: relax "
+                f"feasible to within {tolerance:g}, so they are contradictory or nearly so: relax "
                 + _join((SPEC_KEYS[g] for g in self.groups), last="or"))
             error.groups = (self.groups,)
             return error
@@ -556,55 +620,220 @@ class _CondensedQP:
                 phrase = f"{described[0]} and {described[1]} cannot both hold"
             else:
                 phrase = f"{_join(described)} cannot all hold (each pair of them can)"
-            phrases.append(phrase)
+            phrases.append(phrase + f" (least summed relative violation {violations[combination]:.3g})")
         involved = [group for group in GROUPS if any(group in c for c in culprits)]
         note = ""
         if "total" in involved:
-            note = (" (the total input u_ff + u_fb of the next trial is predicted from this trial's "
-                    "measured total input plus (I + K G)^-1 applied to the change of u_ff; at sample 0 "
-                    "and at the last samples the feedback leaves little freedom)")
+            note = ("; the total input of the next trial is this trial's measured u_ff + u_fb plus "
+                    "(I + K G)^-1 times the change of u_ff, so where u_ff is bounded or not learned "
+                    f"(the last {_samples(self.samples - self.window)}) only the feedback's response "
+                    "can move it")
         error = InfeasibleDesign("; ".join(phrases) + note + ": relax "
                                  + _join((SPEC_KEYS[g] for g in involved), last="or"))
         error.groups = culprits
         return error
 
-    def _feasible(self, groups: tuple[str, ...], offsets: dict) -> bool:
-        """Whether some v meets the bounds of ``groups`` this trial (to VIOLATION_TOLERANCE)."""
-        violation = self._least_violation(groups, offsets)
+    def _feasible(self, groups: tuple[str, ...], offsets: dict, rhs: np.ndarray) -> bool:
+        """Whether some x meets the bounds of ``groups`` this trial (to VIOLATION_TOLERANCE)."""
+        violation = self._least_violation(groups, offsets, rhs)
         return violation is None or violation <= _violation_tolerance()
 
-    def _least_violation(self, groups: tuple[str, ...], offsets: dict) -> float | None:
-        """Smallest total violation of the bounds of ``groups`` over all v (None if the LP fails).
+    def _least_violation(self, groups: tuple[str, ...], offsets: dict, rhs: np.ndarray) -> float | None:
+        """Smallest total violation of the bounds of ``groups`` over all x (None if the LP fails).
 
         An *elastic* LP (HiGHS): minimise ``sum(t)`` subject to
-        ``lower_i - t_i c_i <= (matrix v + offset)_i <= upper_i + t_i c_i``, ``t >= 0``, with
-        ``c_i = max(1, |bound_i|)``, so the value is the least summed relative violation. Unlike
-        a zero-objective feasibility LP it is always feasible and bounded, which keeps HiGHS'
-        simplex out of its "unknown" status on nearly degenerate total-input rows (seen on the
-        Example 5.1 loop), and it gives a definite margin instead of ADMM's tolerances.
+        ``lower_i - t_i c_i <= (matrix x + offset)_i <= upper_i + t_i c_i``, ``t >= 0``, with
+        ``c_i = max(1, |bound_i|)`` (and the formulation's equalities), so the value is the least
+        summed relative violation. Unlike a zero-objective feasibility LP it is always feasible
+        and bounded, which keeps HiGHS' simplex out of its "unknown" status on nearly degenerate
+        total-input rows (seen on the Example 5.1 loop), and it gives a definite margin instead
+        of ADMM's tolerances.
         """
         import scipy.sparse as sparse
         from scipy.optimize import linprog
 
-        size = self.window * self.nu
-        blocks, rhs, scales = [], [], []
+        blocks, bounds_ub, scales = [], [], []
         for group in groups:
             rows = self.rows[group]
             lower = rows.lower - offsets[group]
             upper = rows.upper - offsets[group]
             finite_upper, finite_lower = np.isfinite(upper), np.isfinite(lower)
             blocks += [rows.matrix[finite_upper], -rows.matrix[finite_lower]]
-            rhs += [upper[finite_upper], -lower[finite_lower]]
+            bounds_ub += [upper[finite_upper], -lower[finite_lower]]
             scales += [np.maximum(1.0, np.abs(rows.upper[finite_upper])),
                        np.maximum(1.0, np.abs(rows.lower[finite_lower]))]
         count = sum(block.shape[0] for block in blocks)
         if count == 0:
             return 0.0
         A_ub = sparse.hstack([sparse.vstack(blocks), -sparse.diags(np.concatenate(scales))], format="csc")
-        cost = np.concatenate([np.zeros(size), np.ones(count)])
-        bounds = [(None, None)] * size + [(0.0, None)] * count
-        result = linprog(cost, A_ub=A_ub, b_ub=np.concatenate(rhs), bounds=bounds, method="highs")
+        A_eq = b_eq = None
+        if self.equality is not None and self.equality.shape[0]:
+            A_eq = sparse.hstack([self.equality, sparse.csr_matrix((self.equality.shape[0], count))],
+                                 format="csc")
+            b_eq = rhs
+        cost = np.concatenate([np.zeros(self.size), np.ones(count)])
+        bounds = [(None, None)] * self.size + [(0.0, None)] * count
+        result = linprog(cost, A_ub=A_ub, b_ub=np.concatenate(bounds_ub), A_eq=A_eq, b_eq=b_eq,
+                         bounds=bounds, method="highs")
         return float(result.fun) if result.status == 0 else None
+
+
+class _CondensedQP(_QP):
+    """Variables ``v`` alone: dense ``P = 2 (qe H'H + (s + r) I)`` and total rows ``T_u``."""
+
+    formulation = "condensed"
+
+    def _build(self, problem):
+        import scipy.sparse as sparse
+
+        self.H = problem.lifted(self.delay).H
+        self.size = self.window_size
+        qe, s, r = float(self.law.qe), float(self.law.s), float(self.law.r)
+        return sparse.csc_matrix(2.0 * (qe * (self.H.T @ self.H) + (s + r) * np.eye(self.size)))
+
+    def _linear_cost(self, u_window, e_window):
+        # qe||e + H u_k - H v||^2 + s||v - u_k||^2 + r||v||^2 = v'Pv/2 + q'v + const.
+        qe, s = float(self.law.qe), float(self.law.s)
+        return -2.0 * (qe * (self.H.T @ (e_window + self.H @ u_window)) + s * u_window)
+
+    def _predicted_error(self, x, u_window, e_window):
+        return e_window - self.H @ (x - u_window)
+
+    def _total_rows(self, problem) -> _Rows:
+        import scipy.sparse as sparse
+
+        from ..lifted import markov_parameters, toeplitz_blocks
+
+        markov = markov_parameters(input_sensitivity(problem.loop), self.samples)
+        self.T = toeplitz_blocks(markov, self.samples)[:, : self.window_size]  # (N nu, n nu)
+        return _Rows(sparse.csr_matrix(self.T),
+                     *_filled(self.law.total_lower, self.law.total_upper, self.T.shape[0]))
+
+    def _total_offset(self, u_window, base):
+        return base - self.T @ u_window
+
+
+class _SparseQP(_QP):
+    """Non-condensed: v, the closed loop's state deviations and the predicted error as variables.
+
+    With ``dz(t)`` the change of the closed-loop state ``z = [x_plant; x_controller]`` that
+    ``du`` causes (``dz(0) = 0``) and ``p(t)`` the predicted error at ``t = d .. N-1``::
+
+        dz(t+1) = A_cl dz(t) + B_cl du(t)           (equalities, t = 0 .. N-2)
+        p(t)    = e_k(t) - C_y dz(t) - D_y du(t)    (equalities, t = d .. N-1)
+        u_tot,k+1(t) = u_tot,k(t) + C_u dz(t) + du(t)
+
+    with ``du(t) = v(t) - u_k(t)`` on the window and 0 on the last d samples. The cost is
+    ``qe ||p||^2 + s ||v - u_k||^2 + r ||v||^2``: P is diagonal and every matrix has O(N)
+    non-zeros, so the QP grows linearly with the trial (DESIGN.md, OSQP facts). Only ``q`` and
+    the equality right-hand sides change between trials.
+    """
+
+    formulation = "sparse"
+
+    def _build(self, problem):
+        import scipy.sparse as sparse
+
+        N, n, d, nu, ny = self.samples, self.window, self.delay, self.nu, self.ny
+        A, B, Cy, Dy, Cu = closed_loop_matrices(problem.loop)
+        nz = A.shape[0]
+        self.nz = nz
+        self.B, self.Dy, self.Cu = B, Dy, Cu
+        self.z_size, self.p_size = (N - 1) * nz, n * ny
+        self.size = self.window_size + self.z_size + self.p_size
+        shift = sparse.eye(N - 1, N - 1, k=-1)
+        # Dynamics rows (block t for dz(t+1)): dz(t+1) - A dz(t) - B v(t) = -B u_k(t).
+        dynamics = sparse.hstack([
+            -sparse.kron(sparse.eye(N - 1, n), B),
+            sparse.kron(sparse.eye(N - 1), sparse.eye(nz)) - sparse.kron(shift, A),
+            sparse.csr_matrix((self.z_size, self.p_size))])
+        # Output rows (block i for t = d + i): p(t) + C_y dz(t) + D_y v(t) = e_k(t) + D_y u_k(t).
+        outputs = sparse.hstack([
+            sparse.kron(sparse.eye(n, n, k=d), Dy),
+            sparse.kron(sparse.eye(n, N - 1, k=d - 1), Cy),
+            sparse.eye(self.p_size)])
+        self.equality = sparse.vstack([dynamics, outputs], format="csr")
+        qe, s, r = float(self.law.qe), float(self.law.s), float(self.law.r)
+        return sparse.diags(np.concatenate([np.full(self.window_size, 2.0 * (s + r)), np.zeros(self.z_size),
+                                            np.full(self.p_size, 2.0 * qe)]), format="csc")
+
+    def _linear_cost(self, u_window, e_window):
+        q = np.zeros(self.size)
+        q[: self.window_size] = -2.0 * float(self.law.s) * u_window
+        return q
+
+    def _equality_rhs(self, u_window, e_window):
+        n, nu, N = self.window, self.nu, self.samples
+        u = u_window.reshape(n, nu)
+        dynamics = np.zeros((N - 1, self.nz))
+        rows = min(n, N - 1)
+        dynamics[:rows] = -u[:rows] @ self.B.T
+        outputs = e_window.reshape(n, self.ny).copy()
+        d = self.delay
+        if n > d:  # v(t) appears in output row i = t - d for t < n
+            outputs[: n - d] += u[d:] @ self.Dy.T
+        return np.concatenate([dynamics.reshape(-1), outputs.reshape(-1)])
+
+    def _predicted_error(self, x, u_window, e_window):
+        return x[self.window_size + self.z_size:]
+
+    def _total_rows(self, problem) -> _Rows:
+        import scipy.sparse as sparse
+
+        N, nu = self.samples, self.nu
+        z_part = sparse.vstack([sparse.csr_matrix((nu, self.z_size)), sparse.kron(sparse.eye(N - 1), self.Cu)])
+        matrix = sparse.hstack([sparse.eye(N * nu, self.window_size), z_part,
+                                sparse.csr_matrix((N * nu, self.p_size))], format="csr")
+        return _Rows(matrix, *_filled(self.law.total_lower, self.law.total_upper, N * nu))
+
+    def _total_offset(self, u_window, base):
+        offset = base.copy()
+        offset[: self.window_size] -= u_window
+        return offset
+
+
+def closed_loop_matrices(loop):
+    """State-space matrices of the design loop from u_ff to the output and the total input.
+
+    With the plant ``(A_p, B_p, C_p, D_p)``, the controller ``(A_k, B_k, C_k, D_k)`` (from the
+    error ``e = -y`` of the deviation loop) and ``z = [x_p; x_k]``, and ``D_k D_p = 0`` (the loop
+    refuses feedthrough in both)::
+
+        u_tot = u_ff + C_k x_k - D_k C_p x_p  =  C_u z + u_ff
+        y     = C_p x_p + D_p u_tot           =  C_y z + D_y u_ff,   C_y = [C_p, 0] + D_p C_u
+        z+    = [A_p x_p + B_p u_tot; A_k x_k - B_k y]  =  A_cl z + B_cl u_ff
+
+    Returns
+    -------
+    A_cl : (nz, nz) ndarray
+    B_cl : (nz, nu) ndarray
+    C_y : (ny, nz) ndarray
+    D_y : (ny, nu) ndarray
+    C_u : (nu, nz) ndarray
+    """
+    import control
+
+    plant = control.ss(loop.plant.system)
+    Ap, Bp, Cp, Dp = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (plant.A, plant.B, plant.C, plant.D))
+    nx, nu, ny = plant.nstates, loop.nu, loop.ny
+    Ap, Bp, Cp = Ap.reshape(nx, nx), Bp.reshape(nx, nu), Cp.reshape(ny, nx)
+    Dp = Dp.reshape(ny, nu)
+    if loop.feedback is None:
+        Ak, Bk, Ck, Dk = np.zeros((0, 0)), np.zeros((0, ny)), np.zeros((nu, 0)), np.zeros((nu, ny))
+    else:
+        k = control.ss(loop.feedback.system)
+        nk = k.nstates
+        Ak, Bk, Ck, Dk = (np.asarray(m, dtype=float).reshape(shape) for m, shape in (
+            (k.A, (nk, nk)), (k.B, (nk, ny)), (k.C, (nu, nk)), (k.D, (nu, ny))))
+    Cu = np.hstack([-Dk @ Cp, Ck])
+    Cy = np.hstack([Cp, np.zeros((ny, Ak.shape[0]))]) + Dp @ Cu
+    Dy = Dp
+    nz = nx + Ak.shape[0]
+    A = np.zeros((nz, nz))
+    A[:nx, :nx], A[nx:, nx:] = Ap, Ak
+    A += np.vstack([Bp, np.zeros((Ak.shape[0], nu))]) @ Cu - np.vstack([np.zeros((nx, ny)), Bk]) @ Cy
+    B = np.vstack([Bp, -Bk @ Dp])
+    return A, B, Cy, Dy, Cu
 
 
 # -- helpers -------------------------------------------------------------------------------------
@@ -634,6 +863,10 @@ def _filled(lower: float | None, upper: float | None, size: int) -> tuple[np.nda
 
 def _or_inf(bound: float | None, sign: int) -> float:
     return sign * np.inf if bound is None else bound
+
+
+def _samples(count: int) -> str:
+    return f"{count} sample{'' if count == 1 else 's'}"
 
 
 def _violation_tolerance() -> float:

@@ -5,6 +5,8 @@
 
 from __future__ import annotations
 
+import re
+
 from ..errors import SpecError
 from .linear import LinearPlant, from_state_space, from_transfer_function
 
@@ -33,7 +35,8 @@ def build(model, *, dt: float, path: str, default_domain: str,
     LinearPlant
     """
     continuous = (model.domain or default_domain) == "continuous"
-    name = path.replace(".", "_")
+    # CasADi function names: letters, digits and single underscores.
+    name = re.sub(r"[^A-Za-z0-9]+", "_", path).strip("_")
     try:
         if model.kind == "transfer_function":
             num = coefficients(model.num, variables or {}, path=f"{path}.num")

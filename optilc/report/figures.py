@@ -38,6 +38,7 @@ __all__ = [
     "gain_sweep_figure",
     "group_eigenvalues",
     "inputs_figure",
+    "rate_bars_figure",
     "tracking_figure",
 ]
 
@@ -506,4 +507,41 @@ def gain_sweep_figure(
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.6)
     ax.legend(loc="best", fontsize="small")
+    return figure_to_svg(fig)
+
+
+def rate_bars_figure(labels: Sequence[str], curves: Mapping[str, np.ndarray], *,
+                     ylabel: str = "contraction factor per trial") -> str:
+    """Grouped bars of per-plant convergence factors, with the convergence bound at 1.
+
+    Parameters
+    ----------
+    labels : sequence of str
+        One label per plant (x axis), e.g. ``["design", "plant 1", ...]``.
+    curves : dict of str to (P,) ndarray
+        Factors per plant, e.g. ``{"spectral radius": rho, "max singular value": sigma}``.
+    ylabel : str
+        y axis label.
+
+    Returns
+    -------
+    str
+        Inline SVG markup (see :func:`figure_to_svg`).
+    """
+    _nonempty(curves, "curves")
+    values = {name: _vector(v, f"curves[{name!r}]") for name, v in curves.items()}
+    for name, v in values.items():
+        if v.size != len(labels):
+            raise DimensionError(f"curves[{name!r}]: expected {len(labels)} values (one per label), got {v.size}")
+    fig = Figure(figsize=(FIGSIZE[0], FIGSIZE[1] + 0.4), layout="constrained")
+    ax = fig.add_subplot()
+    positions = np.arange(len(labels))
+    width = 0.8 / len(values)
+    for i, (name, v) in enumerate(values.items()):
+        ax.bar(positions + (i - (len(values) - 1) / 2) * width, v, width=width, label=name)
+    ax.axhline(1.0, color="black", linestyle="--", linewidth=1.0, label="1 (convergence bound)")
+    ax.set_xticks(positions, list(labels), rotation=30, ha="right", fontsize="small")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, axis="y", alpha=0.6)
+    ax.legend(fontsize="small")
     return figure_to_svg(fig)

@@ -51,7 +51,7 @@ class Verification:
 
 
 def build(design, certificate, runs: list[Verification], *, date: str | None = None,
-          generalisation: tuple = ()) -> ReportModel:
+          generalisation: tuple = (), drawn: tuple = (), noise=None) -> ReportModel:
     """Assemble the report of one design.
 
     Parameters
@@ -64,6 +64,10 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         ISO timestamp for the header (default now, UTC).
     generalisation : tuple of GeneralisationResult
         The learned feed-forward applied to other tasks (parameterised laws).
+    drawn : tuple of History
+        Trials on plants drawn from the uncertainty set (seeded).
+    noise : NoiseStudy or None
+        Monte Carlo batch against the predicted stationary covariance.
     """
     spec = design.spec
     date = date or _datetime.datetime.now(_datetime.timezone.utc).isoformat(timespec="seconds")
@@ -76,6 +80,24 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         _certificate_section(design, certificate, figures),
         *[_verification_section(design, certificate, run, figures, index) for index, run in enumerate(runs)],
     ]
+    if design.synthesis is not None:
+        summary["design"]["synthesis"] = plain(_synthesis_summary(design.synthesis))
+        sections.insert(2, _synthesis_section(design.synthesis))
+    if certificate.per_plant:
+        summary["design"]["certificate"]["per_plant"] = plain(
+            [{"plant": label, "spectral_radius": rho, "max_singular_value": sigma}
+             for label, rho, sigma in certificate.per_plant])
+        summary["design"]["certificate"]["set"] = certificate.set_description
+        sections.insert(2, _plant_set_section(certificate, figures))
+    if noise is not None:
+        summary["verification"]["noise"] = plain({
+            "runs": noise.runs, "measured_rms_mean": noise.measured_rms_mean, "measured_rms_low": noise.measured_rms_low,
+            "measured_rms_high": noise.measured_rms_high, "predicted_rms": noise.predicted_rms,
+            "noise_free_rms": noise.noise_free_rms, "amplification": noise.amplification})
+        sections.append(_noise_section(noise, figures))
+    if drawn:
+        summary["verification"]["set"] = plain(_drawn_summary(drawn))
+        sections.append(_drawn_section(drawn, certificate, figures))
     if certificate.parameter_iteration is not None:
         parameterised = _parameterised_summary(design, certificate, runs[0], generalisation)
         summary["design"]["parameterised"] = plain(parameterised["design"])
@@ -148,9 +170,17 @@ def _certificate_summary(certificate) -> dict:
     }
 
 
+def _active_constraints(history) -> list | None:
+    """Per trial, the bounds active in the update that produced it (laws that report them)."""
+    if not history.params or not any(isinstance(p, dict) and "active" in p for p in history.params):
+        return None
+    return [dict(p.get("active", {})) if isinstance(p, dict) else {} for p in history.params]
+
+
 def _run_summary(run: Verification) -> dict:
     h, a = run.history, run.assessment
     return {
+        "active_constraints": _active_constraints(h),
         "plant": run.label,
         "trials": len(h.trials) - 1,
         "error_norm": h.error_norm,
@@ -194,7 +224,7 @@ def _section(id_: str, title: str, *, paragraphs=(), tables=(), figures=(), note
 def _signal_text(value) -> str:
     if value is None:
         return "none"
-    if isinstance(value, list):
+    if isinstance(value, (list, tuple)):
         return "; ".join(_signal_text(v) for v in value)
     if isinstance(value, float):
         return f"{value:g}"
@@ -247,10 +277,10 @@ def _certificate_section(design, certificate, figures) -> dict:
         ["condition number of H", _finite(certificate.condition_number), None],
         ["plants covered", certificate.plants, "design model only" if certificate.robust is None else None],
     ]
-    figs = [{"title": "Eigenvalues of the iteration matrix",
-             "svg": figures.eigenvalue_figure(c.eigenvalues),
-             "caption": f"Eigenvalues of {'I - H A' if c.domain == 'error' else 'Q (I - A H)'} and the unit "
-                        "circle: all inside proves asymptotic convergence."}]
+    figs = [] if c.eigenvalues.size == 0 else [{
+        "title": "Eigenvalues of the iteration matrix", "svg": figures.eigenvalue_figure(c.eigenvalues),
+        "caption": f"Eigenvalues of {'I - H A' if c.domain == 'error' else 'Q (I - A H)'} and the unit "
+                   "circle: all inside proves asymptotic convergence."}]
     sweep = _gain_sweep(design, certificate)
     if sweep is not None:
         gains, curves, marks = sweep
@@ -268,6 +298,110 @@ def _certificate_section(design, certificate, figures) -> dict:
                     tables=[{"caption": "Recomputed from the lifted design model",
                              "columns": ["quantity", "value", "verdict"], "rows": rows}],
                     figures=figs)
+
+
+#: Attributes of synthesis results copied into summary.json (when present).
+_SYNTHESIS_FIELDS = ("eta", "rate", "bound", "objective", "lower", "solver", "status", "solve_time", "iterations",
+                     "solves", "structure", "bandwidth", "noise_term", "noise_weight", "accuracy", "samples",
+                     "bound_form", "robust", "sigma_m", "noise_amplification", "taps", "offsets",
+                     "bound_fine_grid", "F")
+
+
+def _synthesis_summary(result) -> dict:
+    out = {"result": type(result).__name__}
+    for name in _SYNTHESIS_FIELDS:
+        value = getattr(result, name, None)
+        if value is not None and (np.ndim(value) == 0 or np.size(value) <= 400):
+            out[name] = value
+    worst = getattr(result, "sampled_worst_case", None)
+    if worst is not None:
+        out["sampled_worst_case"] = {k: getattr(worst, k) for k in ("spectral_radius", "max_singular_value", "samples")
+                                     if hasattr(worst, k)}
+    return out
+
+
+def _synthesis_section(result) -> dict:
+    summary = _synthesis_summary(result)
+    rows = [[name, _short(value) if np.ndim(value) == 0 else _short_matrix(value)]
+            for name, value in summary.items() if name not in ("result", "taps", "offsets")]
+    tradeoff = getattr(result, "tradeoff", None)
+    paragraphs = [f"The learning gains were synthesised by {summary['result']}"
+                  + (f" with {summary['solver']} (status {summary.get('status')}, "
+                     f"{summary.get('solve_time', float('nan')):.3g} s)" if "solver" in summary else "")
+                  + ". Its own bound is listed here; the certificate section recomputes the iteration "
+                    "on every plant in numpy."]
+    tables = [{"caption": "Synthesis result", "columns": ["quantity", "value"], "rows": rows}]
+    figures_ = []
+    if tradeoff:
+        from . import figures
+
+        points = np.asarray([[float(x) for x in point[:3]] for point in tradeoff])
+        tables.append({"caption": "Rate / noise trade-off (target dynamics F = lambda I)",
+                       "columns": ["lambda", "robust rate bound", "noise amplification"], "rows": points.tolist()})
+        figures_.append({"title": "Rate against noise amplification",
+                         "svg": figures.gain_sweep_figure(points[:, 0], {"robust rate bound": points[:, 1],
+                                                                          "noise amplification / 2": points[:, 2] / 2},
+                                                          xlabel="target eigenvalue lambda"),
+                         "caption": "Faster target dynamics (small lambda) amplify trial-to-trial noise more."})
+    return _section("synthesis", "Synthesis", paragraphs=paragraphs, tables=tables, figures=figures_)
+
+
+def _plant_set_section(certificate, figures) -> dict:
+    labels = [label if len(label) < 40 else label[:37] + "..." for label, _, _ in certificate.per_plant]
+    rho = np.array([row[1] for row in certificate.per_plant])
+    sigma = np.array([row[2] for row in certificate.per_plant])
+    rows = [[label, r, s_] for (label, r, s_) in certificate.per_plant]
+    return _section(
+        "plant-set", "Certificate over the plant set",
+        paragraphs=[f"The set: {certificate.set_description}. The law's iteration is recomputed on every covered "
+                    "plant; the certificate's spectral radius and singular value are the worst of these."],
+        tables=[{"caption": "Per plant (recomputed in numpy)", "columns": ["plant", "spectral radius",
+                                                                          "max singular value"], "rows": rows}],
+        figures=[{"title": "Per-plant rates", "svg": figures.rate_bars_figure(
+            labels, {"spectral radius": rho, "max singular value": sigma}),
+            "caption": "Bars below the dashed line converge; below it for the singular value, monotonically."}])
+
+
+def _noise_section(noise, figures) -> dict:
+    trials = noise.measured_rms_mean.size
+    predicted = np.full(trials, noise.predicted_rms)
+    return _section(
+        "noise", "Non-repetitive noise: prediction and Monte Carlo",
+        paragraphs=[f"{noise.runs} seeded runs with new measurement noise every trial. The measured error the law "
+                    f"sees settles at an RMS of {noise.measured_rms_mean[-1]:.4g} (mean over runs, last trial; 90 % "
+                    f"band {noise.measured_rms_low[-1]:.4g} to {noise.measured_rms_high[-1]:.4g}) against the "
+                    f"predicted stationary {noise.predicted_rms:.4g} (ILC-NOTES section 5, Sigma_u = (I - A H) "
+                    f"Sigma_u (I - A H)' + A W A', Sigma_e = H Sigma_u H' + W, with W the sensor noise as it "
+                    f"reaches the measured error). Learning amplifies the noise by {noise.amplification:.3g} "
+                    "(trace ratio); lower gains amplify less and converge slower."],
+        figures=[{"title": "Measured error RMS per trial", "svg": figures.error_norm_figure(
+            {"Monte Carlo mean": noise.measured_rms_mean, "95 % quantile": noise.measured_rms_high,
+             "5 % quantile": noise.measured_rms_low, "predicted stationary": predicted,
+             "without noise": noise.noise_free_rms}, ylabel="measured error RMS over the window"),
+            "caption": "The repetitive error is learned away; what remains is the noise floor the covariance predicts."}])
+
+
+def _drawn_summary(histories) -> dict:
+    norms = np.stack([h.error_norm for h in histories])
+    return {"plants": len(histories), "error_norm_min": norms.min(axis=0), "error_norm_median": np.median(norms, axis=0),
+            "error_norm_max": norms.max(axis=0), "final_error_norm": norms[:, -1]}
+
+
+def _drawn_section(histories, certificate, figures) -> dict:
+    data = _drawn_summary(histories)
+    trials = len(histories[0].trials) - 1
+    ratio = (data["error_norm_max"][-1] / data["error_norm_max"][0]) ** (1 / max(trials, 1))
+    return _section(
+        "drawn-plants", "Verification on plants drawn from the set",
+        paragraphs=[f"{data['plants']} plants drawn (seeded) from the uncertainty set, {trials} trials each. Final error "
+                    f"2-norm from {data['final_error_norm'].min():.4g} to {data['final_error_norm'].max():.4g}; the "
+                    f"worst plant's mean rate per trial {ratio:.4g} against the certified worst-case spectral radius "
+                    f"{certificate.spectral_radius:.4g}."],
+        figures=[{"title": "Spread of the error norm over the drawn plants", "svg": figures.error_norm_figure(
+            {"max over plants": data["error_norm_max"], "median": data["error_norm_median"],
+             "min over plants": data["error_norm_min"]}, rate=certificate.spectral_radius,
+            rate_label="worst-case spectral radius"),
+            "caption": "Per-trial error 2-norm: the band of all drawn plants."}])
 
 
 def error_measures(error: np.ndarray) -> dict:
@@ -446,6 +580,18 @@ def _verification_section(design, certificate, run: Verification, figures, index
             h.t, {f"u_ff (trial {last})": h.trials[-1].u_ff, f"u_fb (trial {last})": h.trials[-1].u_fb}),
          "caption": "Learned feed-forward and remaining feedback input."},
     ]
+    active = _active_constraints(h)
+    tables_extra = []
+    if active is not None and any(any(groups.values()) for groups in active):
+        notes_extra = ["Bounds were active: the lifted-model prediction is that of the unconstrained law, so the "
+                       "simulated error stalls above it where the bounds bind."]
+    else:
+        notes_extra = []
+    if active is not None:
+        tables_extra.append({"caption": "Active bounds of the update that produced each trial's feed-forward",
+                             "columns": ["trial", "active bounds (count)"],
+                             "rows": [[k, ", ".join(f"{g}: {c}" for g, c in groups.items() if c) or "none"]
+                                      for k, groups in enumerate(active)]})
     paragraphs = [
         f"{last} learning trials on the {run.label}. Error 2-norm {h.error_norm[0]:.4g} in trial 0 and "
         f"{h.error_norm[-1]:.4g} in trial {last}; feedback input 2-norm {h.feedback_norm[0]:.4g} -> "
@@ -454,9 +600,9 @@ def _verification_section(design, certificate, run: Verification, figures, index
         f"{a.prediction_deviation:.3g} of the trial-0 norm; predicted limit error norm "
         f"{a.limit_error_norm:.4g}.",
     ]
-    notes = []
+    notes = list(notes_extra)
     eigenvalues = certificate.convergence.eigenvalues
-    repeated = np.ptp(np.abs(eigenvalues)) <= 1e-9 * max(np.max(np.abs(eigenvalues)), 1e-300)
+    repeated = eigenvalues.size > 1 and np.ptp(np.abs(eigenvalues)) <= 1e-9 * max(np.max(np.abs(eigenvalues)), 1e-300)
     if last > 0 and certificate.convergence.asymptotic and repeated and eigenvalues.size > 1:
         final = a.ratios[-1]
         notes.append(f"The last per-trial ratio is {final:.4g} against the spectral radius {rate:.4g}: for a "
@@ -469,4 +615,4 @@ def _verification_section(design, certificate, run: Verification, figures, index
                     notes=notes, figures=figs,
                     tables=[{"caption": "Per trial (trial 0: before learning)",
                              "columns": ["trial", "error 2-norm", "predicted", "error RMS", "error max",
-                                         "feedback 2-norm", "ratio to previous"], "rows": rows}])
+                                         "feedback 2-norm", "ratio to previous"], "rows": rows}, *tables_extra])

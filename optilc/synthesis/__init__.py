@@ -17,6 +17,9 @@ _EXPORTS = {
     "robust_eta": "robust",
     "LiftedDesign": "lifted",
     "lifted_matrix": "lifted",
+    "FirDesign": "fir",
+    "fir_filter": "fir",
+    "plant_frequency_response": "fir",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,18 +79,21 @@ STRUCTURES = {
     "toeplitz": "LTI filter: A[i, j] = a_{i-j} for |i - j| <= bandwidth, else 0",
 }
 
-#: Largest lifted size N * max(ny, nu) each structure accepts without ``max_samples``: where the
-#: design with SCS and two plants takes about a minute on the reference machine (see the module
-#: docstring and bench/bench_synthesis.py). The LMI is 2N x 2N per plant whatever the structure,
-#: so even the few parameters of a Toeplitz A do not make long trials cheap.
-SAMPLE_LIMITS = {"full": 150, "causal": 120, "banded": 150, "toeplitz": 200}
+#: Largest lifted size N * max(ny, nu) each structure accepts without ``max_samples``. Measured
+#: with SCS and two plants (module docstring, bench/bench_synthesis.py): at N = 100 a design took
+#: 8 s to 2 min, 600 to 6000 SCS iterations of 13-18 ms. The iteration cost is the eigen-
+#: decomposition of every 2N x 2N LMI, the same for every structure, so the few parameters of a
+#: Toeplitz A do not make long trials cheaper (92 s at N = 100); the iteration count depends on
+#: the plants and is erratic (full: 28-45 s at N = 60 but 24 s at N = 150).
+SAMPLE_LIMITS = {"full": 100, "causal": 100, "banded": 100, "toeplitz": 100}
 
 #: ``solver=None`` uses CLARABEL (interior point, accurate to ~1e-8) up to this lifted size
 #: and SCS (first order, ~1e-4) above it: Clarabel's time grows like N^6 (1 s at N = 20,
 #: 7 s at N = 30, no answer within 300 s at N = 60).
 CLARABEL_MAX_SAMPLES = 20
 
-#: Solvers that handle the semidefinite cone, tried in this order of preference when named.
+#: Solvers accepted by name (they handle the semidefinite cone); when neither CLARABEL nor SCS
+#: is installed, ``solver=None`` takes the first of these that is.
 SDP_SOLVERS = ("CLARABEL", "SCS", "MOSEK", "CVXOPT", "COPT")
 
 #: A status "optimal_inaccurate" is accepted only when the numpy-recomputed bound is within
@@ -140,6 +144,8 @@ class LiftedDesign:
         cvxpy status: "optimal", or "optimal_inaccurate" when ``accuracy`` was small enough.
     solve_time : float
         Wall-clock seconds of ``Problem.solve`` (compilation and solver).
+    iterations : int or None
+        Solver iterations, as the solver reports them.
     accuracy : float
         ``|g_solver - bound|``: how far the solver's optimal g is from the bound recomputed
         in numpy (~1e-8 with CLARABEL, ~1e-4 with SCS).
@@ -161,6 +167,7 @@ class LiftedDesign:
     solver: str
     status: str
     solve_time: float
+    iterations: int | None
     accuracy: float
 
     @property
@@ -283,16 +290,24 @@ def lifted_matrix(
         constraints.append(cp.bmat([[g * identity, M.T], [M, g * identity]]) >> 0)
     objective = g
     if noise_weight > 0.0:
-        objective = g + noise_weight * cp.sum_squares(A @ noise_factor)
+        weighted = A if noise_factor is None else A @ noise_factor
+        objective = g + noise_weight * cp.sum_squares(weighted)
     problem = cp.Problem(cp.Minimize(objective), constraints)
 
     start = time.perf_counter()
     try:
-        problem.solve(solver=solver, verbose=False, **options)
+        with warnings.catch_warnings():
+            # cvxpy warns "Solution may be inaccurate"; the status is checked below instead.
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+            problem.solve(solver=solver, verbose=False, **options)
+    except (TypeError, ValueError) as exc:
+        if not options:
+            raise
+        raise SpecError(f"solver_options: {solver} rejected {options!r}: {exc}") from exc
     except cp.error.SolverError as exc:
         raise SolverFailure(
             f"lifted_matrix: solver {solver} failed on N = {samples} ({exc}); "
-            + _hint(solver, structure)
+            + _hint(solver)
         ) from exc
     solve_time = time.perf_counter() - start
     return _checked_design(
@@ -309,13 +324,13 @@ def _checked_design(problem, theta, g, basis, matrices, noise_factor, *, structu
     if status not in ("optimal", "optimal_inaccurate"):
         raise SolverFailure(
             f"lifted_matrix: solver {solver} returned status {status!r} on N = {samples} "
-            f"({structure} A, {len(matrices)} plants); " + _hint(solver, structure)
+            f"({structure} A, {len(matrices)} plant(s)); " + _hint(solver)
         )
     values = theta.value
     if values is None or g.value is None or not np.all(np.isfinite(values)) or not math.isfinite(float(g.value)):
         raise SolverFailure(
             f"lifted_matrix: solver {solver} returned status {status!r} but no finite A on "
-            f"N = {samples}; " + _hint(solver, structure)
+            f"N = {samples}; " + _hint(solver)
         )
     nu, ny = block
     A = np.asarray(basis @ values).reshape((samples * nu, samples * ny), order="F")
@@ -329,31 +344,38 @@ def _checked_design(problem, theta, g, basis, matrices, noise_factor, *, structu
     accuracy = abs(float(g.value) - bound)
     if status == "optimal_inaccurate" and accuracy > INACCURATE_TOLERANCE:
         raise SolverFailure(
-            f"lifted_matrix: solver {solver} returned 'optimal_inaccurate' on N = {samples} and its "
+            f"lifted_matrix: solver {solver} returned status 'optimal_inaccurate' on N = {samples} and its "
             f"g = {float(g.value):.6g} is {accuracy:.1e} from the recomputed bound {bound:.6g} "
-            f"(accepted up to {INACCURATE_TOLERANCE:g}); " + _hint(solver, structure)
+            f"(accepted up to {INACCURATE_TOLERANCE:g}); " + _hint(solver)
         )
-    noise_term = float(np.sum((A @ noise_factor) ** 2))
-    for array in (A,):
-        array.flags.writeable = False
-    singular_array, spectral_array = np.array(singular), np.array(spectral)
-    singular_array.flags.writeable = False
-    spectral_array.flags.writeable = False
+    weighted = A if noise_factor is None else A @ noise_factor
+    noise_term = float(np.sum(weighted**2))
     return LiftedDesign(
-        A=A, bound=bound, per_plant_max_singular_value=singular_array,
-        per_plant_spectral_radius=spectral_array, noise_term=noise_term,
+        A=_read_only(A), bound=bound, per_plant_max_singular_value=_read_only(np.array(singular)),
+        per_plant_spectral_radius=_read_only(np.array(spectral)), noise_term=noise_term,
         noise_weight=noise_weight, objective=bound + noise_weight * noise_term,
         structure=structure, bandwidth=bandwidth, parameters=int(basis.shape[1]),
         plants=len(matrices), block=block, samples=samples, solver=solver, status=status,
-        solve_time=solve_time, accuracy=accuracy,
+        solve_time=solve_time, iterations=_iterations(problem), accuracy=accuracy,
     )
 
 
-def _hint(solver: str, structure: str) -> str:
-    other = "SCS" if solver != "SCS" else "CLARABEL (small N only)"
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
+
+
+def _iterations(problem) -> int | None:
+    stats = problem.solver_stats
+    count = getattr(stats, "num_iters", None) if stats is not None else None
+    return None if count is None else int(count)
+
+
+def _hint(solver: str) -> str:
+    other = "solver='SCS'" if solver != "SCS" else "solver='CLARABEL' (small N only)"
     return (
-        f"try solver={other!r}, reduce N, use structure='toeplitz' with a small bandwidth, or "
-        "for long trials the FIR design (optilc.synthesis.fir, frequency grid)"
+        f"try {other}, fewer samples N or fewer plants, or for long trials the FIR design "
+        "(optilc.synthesis.fir, frequency grid)"
     )
 
 
@@ -458,10 +480,13 @@ def _check_weight(noise_weight) -> float:
     return weight
 
 
-def _noise_factor(noise_covariance, size: int) -> np.ndarray:
-    """``L`` with ``L L' = W`` (so ``trace(A W A') = ||A L||_F^2``); ``I`` when W is not given."""
+def _noise_factor(noise_covariance, size: int) -> np.ndarray | None:
+    """``L`` with ``L L' = W`` (so ``trace(A W A') = ||A L||_F^2``); None for ``W = I``.
+
+    ``W = I`` is kept implicit: ``A @ eye(n)`` would give cvxpy an n^2 x n^2 coefficient matrix.
+    """
     if noise_covariance is None:
-        return np.eye(size)
+        return None
     W = np.asarray(noise_covariance, dtype=float)
     if W.shape != (size, size):
         raise DimensionError(f"noise_covariance: expected shape {(size, size)} (N*ny square), got {W.shape}")

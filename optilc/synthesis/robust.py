@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -60,7 +61,10 @@ STRUCTURES = ("scalar", "diagonal", "symmetric")
 SOLVERS = ("CLARABEL", "SCS")
 
 #: Options per solver. SCS's defaults (eps 1e-4) are too loose for a certificate checked to 1e-6.
-SOLVER_OPTIONS = {"CLARABEL": {}, "SCS": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 200_000}}
+#: The iteration cap keeps SCS's slow tail near the bisection optimum (tiny margins) to seconds;
+#: an unconverged solve comes back "optimal_inaccurate" and is judged by the numpy check alone.
+SOLVER_OPTIONS = {"CLARABEL": {},
+                  "SCS": {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iters": 20_000, "warm_start": True}}
 
 #: Statuses whose values are looked at; "optimal_inaccurate" only if the numpy check passes.
 USABLE_STATUSES = ("optimal", "optimal_inaccurate")
@@ -415,7 +419,10 @@ def _solve(problem: cp.Problem, order: Sequence[str], log: _SolveLog,
     for name in order:
         start = time.perf_counter()
         try:
-            problem.solve(solver=name, **SOLVER_OPTIONS[name])
+            with warnings.catch_warnings():
+                # cvxpy warns "Solution may be inaccurate"; the status is checked right here.
+                warnings.simplefilter("ignore", UserWarning)
+                problem.solve(solver=name, **SOLVER_OPTIONS[name])
             status = str(problem.status)
         except cp.error.SolverError as exc:
             status = f"solver error ({exc})".replace("\n", " ")
@@ -565,9 +572,9 @@ def _certificate(blocks, eta, P, objective, rate) -> RobustCertificate:
     p = len(blocks)
     if objective == "spectral_radius":
         statement = (
-            f"e' P e decreases by at least {rate**2:.6g} per trial (P-norm rate {rate:.6g}) for "
-            f"the per-sample error map I - h eta, for every first Markov block h in the convex "
-            f"hull of the {p} vertices, also when h moves inside the hull from trial to trial; "
+            f"e' P e shrinks by a factor of at most {rate**2:.6g} per trial (P-norm rate "
+            f"{rate:.6g}) under the per-sample error map I - h eta, for every first Markov "
+            f"block h in the convex hull of the {p} vertices, also when h moves inside the hull from trial to trial; "
             f"hence rho(I - h eta) <= {rate:.6g}. Not a proof of monotone ||e||_2: "
             f"max_i ||I - h_i eta||_2 = {float(np.max(sigma)):.6g}.")
     else:
@@ -666,7 +673,8 @@ def design_target(hhat, *, sigma_m: float, noise_weight: float, structure: str =
         Relative (output-multiplicative) error bound, ``0 <= sigma_m < 1``.
     noise_weight : float
         Weight ``>= 0`` of the amplification; 0 gives the fastest robust F (``F = 0``, bound
-        sigma_m); larger weights give slower learning (larger lambda) and less amplification.
+        sigma_m). Deadbeat ``F = 0`` stays optimal up to ``noise_weight = (1 - sigma_m)/2``;
+        beyond, larger weights give slower learning (larger lambda) and less amplification.
     structure : {"scalar", "diagonal", "symmetric"}
         Family of F searched; all three have the same optimum ``F = lambda* I`` (Notes).
     W : (n, n) array_like, optional
