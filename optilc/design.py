@@ -116,7 +116,12 @@ def build(spec, *, variables: dict[str, float] | None = None, reference_scale: f
     plant_set = build_plant_set(spec, loop, variables=values)
     synthesis = None
     if _synthesised(spec.learning):
-        law, synthesis = synthesise_law(spec.learning, loop=loop, plant_set=plant_set, samples=samples)
+        try:
+            law, synthesis = synthesise_law(spec.learning, loop=loop, plant_set=plant_set, samples=samples)
+        except SpecError as error:
+            if error.path:
+                raise
+            raise SpecError(error.message, path="learning") from None
     else:
         law = build_law(spec.learning, base_dir=base, t=t, dt=dt, reference=reference, variables=values)
     _check_law(law, loop, samples)

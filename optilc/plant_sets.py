@@ -2,8 +2,10 @@
 
 A spec's ``uncertainty`` section names the set (ILC-NOTES sections 4-5):
 
-- ``vertices``: listed plants. The certificate covers each vertex in the design loop, and so the
-  convex hull of their lifted closed-loop models (the learning iteration is linear in H). The
+- ``vertices``: listed plants. The certificate covers each vertex in the design loop. Without
+  feedback it also covers their convex hull (H is linear in the plant's Markov parameters and
+  the iteration bounds are convex in H); with feedback the closed-loop H is not affine in the
+  plant, so the hull is only sampled by the drawn plants (``proof`` is False). The
   verification draws random convex combinations ``sum_i w_i G_i`` of the vertex plants (a
   parallel connection, whose Markov parameters are the same combination).
 - ``interval``: task variables that enter the plant's coefficients, each in ``[low, high]``. The
@@ -11,7 +13,8 @@ A spec's ``uncertainty`` section names the set (ILC-NOTES sections 4-5):
   not a proof for the whole box. The verification draws uniform samples.
 - ``multiplicative``: ``h_m = (I + Delta) hhat_m`` with ``||Delta||_2 <= sigma_m`` on the first
   Markov block (5.23). For SISO plants the set of ``h_m`` is the interval between the two
-  vertices ``(1 -+ sigma_m) G``, which cover it exactly; for MIMO plants the vertices are
+  vertices ``(1 -+ sigma_m) G``, which cover it exactly (and, without feedback, the scaled
+  lifted models too); for MIMO plants the vertices are
   ``(I + Delta_j) G`` for sampled ``Delta_j`` of norm ``sigma_m`` (a sampled set; the (5.24)
   bound of a target-dynamics law is the proof there).
 """
@@ -85,6 +88,9 @@ def _vertices(spec, loop, uncertainty, rng, variables) -> PlantSet:
     vertices = []
     for index, model in enumerate(uncertainty.plants):
         path = f"uncertainty.plants[{index}]"
+        if model.dt is not None and abs(model.dt - spec.dt) > 1e-12 * spec.dt:
+            raise SpecError(f"expected the plant's sample time {spec.dt:g} s or none, got {model.dt:g}",
+                            path=f"{path}.dt")
         plant = plant_builders.build(model, dt=spec.dt, path=path, default_domain="continuous",
                                      variables=variables)
         _check_channels(plant, loop, path)
@@ -97,8 +103,14 @@ def _vertices(spec, loop, uncertainty, rng, variables) -> PlantSet:
             combined = control.parallel(combined, weight * vertex.system)
         drawn.append(loop.with_plant(LinearPlant(combined, name="drawn_plant",
                                                  description=f"convex combination {np.round(weights, 3)}")))
-    return PlantSet(kind="vertices", description=f"{len(vertices)} vertex plants and their convex hull",
-                    covered=tuple(loop.with_plant(v) for v in vertices), drawn=tuple(drawn), proof=True)
+    # Open loop, the lifted H is linear in the plant's Markov parameters, so the vertices cover
+    # the hull; in a feedback loop the closed-loop H is not affine in G and they do not.
+    open_loop = loop.feedback is None
+    description = (f"{len(vertices)} vertex plants and their convex hull" if open_loop else
+                   f"{len(vertices)} vertex plants (in a feedback loop the closed-loop model is not affine in the "
+                   "plant, so the vertices do not cover the hull)")
+    return PlantSet(kind="vertices", description=description,
+                    covered=tuple(loop.with_plant(v) for v in vertices), drawn=tuple(drawn), proof=open_loop)
 
 
 def _interval(spec, loop, uncertainty, rng, variables) -> PlantSet:
@@ -143,7 +155,8 @@ def _multiplicative(loop, uncertainty, rng) -> PlantSet:
 
     if ny == 1:
         covered = tuple(scaled(np.array([[s * sigma]]), f"(1 {'+' if s > 0 else '-'} {sigma:g}) G") for s in (-1, 1))
-        proof = True
+        # (1 + delta) G scales the open-loop lifted H linearly; a feedback loop breaks that.
+        proof = loop.feedback is None
     else:
         covered = tuple(scaled(random_delta(sigma), "sampled (I + Delta) G, ||Delta|| = sigma_m")
                         for _ in range(2 * ny * ny + 2))

@@ -501,9 +501,13 @@ class BoundsSpec(SpecModel):
     rate: Annotated[float, Field(gt=0), BeforeValidator(_number)] | None = None
 
 
+#: Laws a parameterised feed-forward can fit to (fixed gains, built without synthesis).
+FitTargetSpec = Annotated[Union[PTypeSpec, PreviousFeedbackSpec, QFilterSpec, LiftedSpec], Field(discriminator="law")]
+
+
 class ParameterisedSpec(SpecModel):
     law: Literal["parameterised"]
-    target: TargetSpec
+    target: FitTargetSpec
     basis: Annotated[tuple[RegressorSpec, ...], Field(min_length=1)]
     bounds: BoundsSpec | None = None
     regularisation: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
@@ -654,8 +658,7 @@ _UNION_KEYS = {
     "actual": ("kind", ["transfer_function", "state_space"]),
     "learning": ("law", ["p_type", "previous_feedback", "q_filter", "lifted", "robust_eta", "target", "fir",
                          "norm_optimal", "constrained", "parameterised"]),
-    "target": ("law", ["p_type", "previous_feedback", "q_filter", "lifted", "robust_eta", "target", "fir",
-                       "norm_optimal"]),
+    "target": ("law", ["p_type", "previous_feedback", "q_filter", "lifted"]),
     "uncertainty": ("kind", ["vertices", "interval", "multiplicative"]),
 }
 _SIGNAL_KEYS = {"reference", "output", "input"}
@@ -863,6 +866,16 @@ def _check_semantics(spec: DesignSpec) -> None:
     if spec.verify.generalisation is not None and spec.learning.law != "parameterised":
         raise SpecError("a generalisation study applies learned parameters to other tasks: it needs "
                         f"learning.law: parameterised, got {spec.learning.law!r}", path="verify.generalisation")
+    if spec.learning.law == "parameterised" and spec.learning.target.law == "lifted" \
+            and spec.learning.target.structure is not None:
+        raise SpecError("a parameterised law fits to a given lifted matrix A, not a synthesised one",
+                        path="learning.target.structure")
+    if spec.learning.law == "target" and spec.uncertainty is not None and spec.uncertainty.kind != "multiplicative":
+        raise SpecError(f"the target law's bound (5.24) is for an output-multiplicative set: expected uncertainty "
+                        f"kind multiplicative (sigma_m), got {spec.uncertainty.kind!r}", path="uncertainty.kind")
+    if spec.verify.noise.runs > 0 and spec.learning.law == "parameterised":
+        raise SpecError("the noise study's covariance prediction is for per-sample laws; the parameterised law's "
+                        "is not implemented yet", path="verify.noise.runs")
     study = spec.verify.generalisation
     if study is not None and study.variables:
         unknown = sorted(set(study.variables) - set(spec.task.variables))

@@ -135,3 +135,24 @@ def test_noise_study_matches_the_predicted_stationary_covariance():
     stationary = np.sqrt(np.mean(study.measured_rms_mean[15:] ** 2))
     assert stationary == pytest.approx(study.predicted_rms, rel=0.04)
     assert study.noise_free_rms[-1] < 1e-3 * study.predicted_rms
+
+
+def test_vertices_cover_the_hull_only_without_feedback():
+    # Open loop, H is linear in the plant's Markov parameters: the vertex certificate covers the
+    # hull. In a loop, H = G/(1 + G K) is not affine in G, so covering the vertices is no proof.
+    base = (DESIGNS / "example_5_1.yaml").read_text().replace(
+        "learning:   {law: p_type, eta: 9.2, delay: 1}",
+        "learning:   {law: robust_eta}\nuncertainty:\n  kind: vertices\n  plants:\n"
+        "    - {kind: transfer_function, num: [1.5], den: {roots: [-1, -2, -9.5]}}\n"
+        "    - {kind: transfer_function, num: [2.1], den: {roots: [-1, -2, -9.5]}}\n  samples: 2")
+    in_loop = build(spec.loads(base))
+    assert in_loop.plant_set.proof is False and "not affine" in in_loop.plant_set.description
+    open_loop = build(spec.loads(base.replace("feedback:   {kind: transfer_function, num: [9.55, -3.55], den: [1, 0]}\n", "")))
+    assert open_loop.plant_set.proof is True
+
+
+def test_target_law_needs_a_multiplicative_set():
+    text = (DESIGNS / "robust_mimo_2x2.yaml").read_text().replace(
+        "  law: robust_eta\n  objective: spectral_radius", "  law: target\n  F: 0.5")
+    with pytest.raises(SpecError, match=r"uncertainty\.kind: the target law's bound \(5\.24\) is for an output-multiplicative set"):
+        spec.loads(text)
