@@ -62,13 +62,33 @@ def lifted_design(structure: str, bandwidth: int | None = None):
     return design
 
 
+def fir_design(taps_before: int, taps_after: int, frequencies: int = 512):
+    """Row function for :func:`optilc.synthesis.fir.fir_filter`: its size does not grow with N."""
+
+    def design(markov, samples, solver, ignore_limits):
+        import optilc
+        from optilc.synthesis.fir import fir_filter
+
+        plants = [optilc.lift(h, samples) for h in markov]
+        # The dense lifted re-check is skipped (lifted_limit=0): the row times the SOCP itself.
+        result = fir_filter(plants, taps_before=taps_before, taps_after=taps_after, frequencies=frequencies,
+                            solver=solver, lifted_limit=0)
+        return {"bound": result.bound, "solver": result.solver, "status": result.status,
+                "accuracy": abs(result.bound_fine_grid - result.bound_design_grid),
+                "parameters": taps_before + taps_after + 1, "time": result.solve_time, "iterations": 0}
+
+    design.limit = lambda: MARKOV_LENGTH - 1
+    return design
+
+
 #: Designs benchmarked, by the name shown in the table.
 DESIGNS = {
     "full": lifted_design("full"),
     "causal": lifted_design("causal"),
     "banded(5)": lifted_design("banded", 5),
     "toeplitz(5)": lifted_design("toeplitz", 5),
-    # --- FIR / frequency-grid design (optilc.synthesis.fir): register its row function here ---
+    # FIR / frequency-grid design: accuracy column = fine-grid minus design-grid bound.
+    "fir(5+10, 512 w)": fir_design(5, 10),
 }
 
 

@@ -204,8 +204,10 @@ def test_too_many_samples_points_to_fir():
     H = np.eye(samples)
     with pytest.raises(SpecError, match="FIR") as info:
         lifted_matrix([H])
-    for structure in lifted_module.STRUCTURES:
-        assert structure in str(info.value)
+    message = str(info.value)
+    assert f"got {samples}" in message and "max_samples" in message
+    for limit in set(lifted_module.SAMPLE_LIMITS.values()):
+        assert f"up to N = {limit}" in message
     with pytest.raises(SpecError, match="FIR"):
         lifted_matrix([lag(0.5, 0.8)], structure="toeplitz", bandwidth=1, max_samples=N - 1)
 

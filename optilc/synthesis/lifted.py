@@ -31,25 +31,37 @@ the term is ``||A||_F^2``. Note that it grows with N: scale ``noise_weight`` acc
 
 Sizes, solvers and limits
 -------------------------
-Interior-point cost on these SDPs grows roughly like N^6 (Clarabel), first-order cost (SCS)
-much more slowly but with accuracy around 1e-4. ``solver=None`` picks CLARABEL for
-``N <= CLARABEL_MAX_SAMPLES`` and SCS above. Lifted sizes above :data:`SAMPLE_LIMITS` are
-refused (``max_samples`` overrides): for long trials design an FIR learning filter on a
-frequency grid (``optilc.synthesis.fir``), whose size does not grow with N.
-Measured on this machine (2 cores; two plants; ``python bench/bench_synthesis.py``),
-wall-clock design time including cvxpy's compilation:
+Interior-point cost on these SDPs grows roughly like N^6 (Clarabel: 1 s at N = 20, 7 s at
+N = 30, no answer within 300 s at N = 60); a first-order method (SCS) gets much further but
+less accurately, and its iteration count depends erratically on the plants. ``solver=None``
+picks CLARABEL for ``N <= CLARABEL_MAX_SAMPLES`` (20) and SCS above. Lifted sizes above
+:data:`SAMPLE_LIMITS` (N = 100 for every structure) are refused unless ``max_samples`` says
+otherwise: for long trials design an FIR learning filter on a frequency grid
+(``optilc.synthesis.fir``), whose size does not grow with N.
 
-    ==========  ========  ========  ========  ========  ========  ========
-    structure    N = 20    N = 40    N = 60    N = 100   N = 150   limit
-    ==========  ========  ========  ========  ========  ========  ========
-    full           {F20}     {F40}     {F60}    {F100}    {F150}     {FL}
-    causal         {C20}     {C40}     {C60}    {C100}    {C150}     {CL}
-    banded         {B20}     {B40}     {B60}    {B100}    {B150}     {BL}
-    toeplitz       {T20}     {T40}     {T60}    {T100}    {T150}     {TL}
-    ==========  ========  ========  ========  ========  ========  ========
+Measured on this machine (2 cores, shared with other jobs; two plants ``h_k = 0.5 * 0.8^(k-1)``
+and ``0.65 * 0.6^(k-1)``; ``python bench/bench_synthesis.py``): wall-clock seconds of
+``Problem.solve`` (cvxpy compilation and solver), SCS iterations in brackets;
+banded and toeplitz with bandwidth 5:
 
-(N = 20 with CLARABEL, larger N with SCS; banded and toeplitz with bandwidth 5.) For a
-lower-triangular H and a causal A the *spectral radius* of ``I - H A`` is
+    ===========  ========  ===========  ============  =============  ============
+    structure     N = 20     N = 40        N = 60         N = 80         N = 100
+    ===========  ========  ===========  ============  =============  ============
+    full            1.1     1.4 (725)    29 (5825)      86 (8225)     104 (5950)
+    causal          0.3     0.6 (375)    8.5 (2125)    106 (12450)    8.3 (625)
+    banded(5)       0.6     0.4 (250)    4.6 (1200)     23 (3175)      26 (2300)
+    toeplitz(5)     0.6     2.1 (1425)   12 (3375)      34 (5050)      71 (6350)
+    ===========  ========  ===========  ============  =============  ============
+
+N = 20 is solved by CLARABEL (8-22 iterations, ``accuracy`` ~1e-10), N >= 40 by SCS
+(``accuracy`` 3e-6 to 7e-5 up to N = 80, 5e-4 at N = 100). An SCS iteration costs 11-18 ms at
+N = 100 whatever the structure: it is dominated by the eigendecomposition of each 2N x 2N LMI,
+so the 11 parameters of a Toeplitz A do not make it cheaper. Other runs of the same script
+(under heavier load) gave full 45 s at N = 60 and 134 s at N = 100, full 24 s but causal more
+than 300 s at N = 150: the limit is the largest N at which every structure always finished
+within about two minutes. The cost grows with the number of plants (one LMI each).
+
+For a lower-triangular H and a causal A the *spectral radius* of ``I - H A`` is
 ``max |1 - h_m a_ii|``, linear in A, but that says little about transients (ILC-NOTES section 4);
 the singular-value bound minimised here still needs the SDP.
 """
@@ -79,17 +91,15 @@ STRUCTURES = {
     "toeplitz": "LTI filter: A[i, j] = a_{i-j} for |i - j| <= bandwidth, else 0",
 }
 
-#: Largest lifted size N * max(ny, nu) each structure accepts without ``max_samples``. Measured
-#: with SCS and two plants (module docstring, bench/bench_synthesis.py): at N = 100 a design took
-#: 8 s to 2 min, 600 to 6000 SCS iterations of 13-18 ms. The iteration cost is the eigen-
-#: decomposition of every 2N x 2N LMI, the same for every structure, so the few parameters of a
-#: Toeplitz A do not make long trials cheaper (92 s at N = 100); the iteration count depends on
-#: the plants and is erratic (full: 28-45 s at N = 60 but 24 s at N = 150).
+#: Largest lifted size N * max(ny, nu) each structure accepts without ``max_samples``: the
+#: largest N at which every structure always finished within about two minutes with SCS and two
+#: plants (module docstring; bench/bench_synthesis.py). Toeplitz is not cheaper: SCS's iteration
+#: cost is the eigendecomposition of the 2N x 2N LMIs, shared by every structure.
 SAMPLE_LIMITS = {"full": 100, "causal": 100, "banded": 100, "toeplitz": 100}
 
 #: ``solver=None`` uses CLARABEL (interior point, accurate to ~1e-8) up to this lifted size
-#: and SCS (first order, ~1e-4) above it: Clarabel's time grows like N^6 (1 s at N = 20,
-#: 7 s at N = 30, no answer within 300 s at N = 60).
+#: and SCS (first order, ~1e-5 to 5e-4) above it: Clarabel's time grows like N^6 (1 s at
+#: N = 20, 7 s at N = 30, no answer within 300 s at N = 60).
 CLARABEL_MAX_SAMPLES = 20
 
 #: Solvers accepted by name (they handle the semidefinite cone); when neither CLARABEL nor SCS
@@ -254,7 +264,8 @@ def lifted_matrix(
     -----
     The returned ``bound`` is recomputed from the returned ``A``, so it is a valid certificate
     for that ``A`` whatever the solver's accuracy; ``accuracy`` says how far the solver's own
-    g was from it. The optimum itself is only as good as the solver's tolerance (SCS ~1e-4).
+    g was from it. The optimum itself is only as good as the solver's tolerance (measured: SCS
+    within 5e-4 up to N = 100, CLARABEL ~1e-9).
 
     Examples
     --------
@@ -442,11 +453,15 @@ def _check_size(structure: str, size: int, max_samples) -> None:
     else:
         limit = SAMPLE_LIMITS[structure]
     if size > limit:
-        handled = ", ".join(f"{name} up to N = {n}" for name, n in SAMPLE_LIMITS.items())
+        if len(set(SAMPLE_LIMITS.values())) == 1:
+            handled = f"every structure up to N = {next(iter(SAMPLE_LIMITS.values()))}"
+        else:
+            handled = ", ".join(f"{name} up to N = {n}" for name, n in SAMPLE_LIMITS.items())
         raise SpecError(
             f"samples: the lifted design with structure {structure!r} is limited to N = {limit} "
-            f"(samples x channels), got {size}. The SDP has a 2N x 2N LMI per plant (SCS takes "
-            f"about a minute at the limit); the structures handle {handled}. For long trials use "
+            f"(samples x channels), got {size}. The SDP has a 2N x 2N LMI per plant (with SCS "
+            f"and two plants, 8 s to 2 min at N = 100); it handles {handled}. For "
+            "long trials use "
             "the FIR design (optilc.synthesis.fir, a frequency grid whose size does not grow with "
             "N), or pass max_samples to override"
         )
