@@ -594,22 +594,25 @@ def _verification_section(design, certificate, run: Verification, figures, index
                              "columns": ["trial", "active bounds (count)"],
                              "rows": [[k, ", ".join(f"{g}: {c}" for g, c in groups.items() if c) or "none"]
                                       for k, groups in enumerate(active)]})
+    feedback_text = ("no feedback controller" if design.loop.feedback is None else
+                     f"feedback input 2-norm {h.feedback_norm[0]:.4g} -> {h.feedback_norm[-1]:.4g} "
+                     f"(ratio {a.feedback_reduction:.3g})")
     paragraphs = [
         f"{last} learning trials on the {run.label}. Error 2-norm {h.error_norm[0]:.4g} in trial 0 and "
-        f"{h.error_norm[-1]:.4g} in trial {last}; feedback input 2-norm {h.feedback_norm[0]:.4g} -> "
-        f"{h.feedback_norm[-1]:.4g} (ratio {a.feedback_reduction:.3g}).",
+        f"{h.error_norm[-1]:.4g} in trial {last}; {feedback_text}.",
         f"Largest deviation of the simulated error norms from the lifted-model prediction: "
         f"{a.prediction_deviation:.3g} of the trial-0 norm; predicted limit error norm "
         f"{a.limit_error_norm:.4g}.",
     ]
     notes = list(notes_extra)
     eigenvalues = certificate.convergence.eigenvalues
-    repeated = eigenvalues.size > 1 and np.ptp(np.abs(eigenvalues)) <= 1e-9 * max(np.max(np.abs(eigenvalues)), 1e-300)
-    if last > 0 and certificate.convergence.asymptotic and repeated and eigenvalues.size > 1:
-        final = a.ratios[-1]
-        notes.append(f"The last per-trial ratio is {final:.4g} against the spectral radius {rate:.4g}: for a "
-                     "triangular Toeplitz H all eigenvalues coincide (one Jordan block), so the norm ratio "
-                     "approaches rho only slowly, like rho (1 + p/k).")
+    distinct = np.unique(np.round(eigenvalues, 9)).size if eigenvalues.size else 0
+    final = a.ratios[-1] if last > 0 else float("nan")
+    if last > 0 and certificate.convergence.asymptotic and 0 < distinct < eigenvalues.size and final > 1.05 * rate:
+        notes.append(f"The last per-trial ratio is {final:.4g} against the spectral radius {rate:.4g}: with a "
+                     "block-triangular Toeplitz H each eigenvalue repeats once per sample (Jordan blocks), so the "
+                     "norm ratio approaches rho only slowly, like rho (1 + p/k); the first learnable sample "
+                     "contracts at rho from the first trial.")
     if design.spec.verify.noise.output_std > 0:
         notes.append("Measurement noise is new in every trial: the error does not go to zero but to a "
                      "noise floor, so the prediction (noise-free) and the simulation part ways there.")
