@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import ast
 import math
+from abc import ABC, abstractmethod
 import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -238,7 +239,7 @@ class BasisContext:
 
 
 @dataclass(frozen=True)
-class Regressor:
+class Regressor(ABC):
     """Base of the regressors: a group of columns of Psi, optionally scaled by a task variable.
 
     Parameters
@@ -264,13 +265,13 @@ class Regressor:
     def _set(self, name: str, value: object) -> None:
         object.__setattr__(self, name, value)
 
+    @abstractmethod
     def columns(self, context: BasisContext) -> np.ndarray:
         """(N, m) columns on ``context``, before ``scale_by`` is applied."""
-        raise NotImplementedError
 
+    @abstractmethod
     def names(self) -> list[str]:
         """One readable name per column (m names)."""
-        raise NotImplementedError
 
 
 @dataclass(frozen=True)

@@ -32,9 +32,9 @@ def _lstsq(Psi, u):
 
 def _cvxpy_reference(Psi, u_des, bounds: FitBounds, lam: float = 0.0):
     """Independent solve of the same problem with cvxpy + CLARABEL: (theta, objective)."""
-    cp = pytest.importorskip("cvxpy")
-    if "CLARABEL" not in cp.installed_solvers():
-        pytest.skip("cvxpy has no CLARABEL solver installed")
+    import cvxpy as cp  # a dependency of optilc (pyproject), with CLARABEL
+
+    assert "CLARABEL" in cp.installed_solvers()
     theta = cp.Variable(Psi.shape[1])
     u = Psi @ theta
     constraints = []

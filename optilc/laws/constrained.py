@@ -66,6 +66,7 @@ from __future__ import annotations
 
 import math
 import time
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from itertools import combinations
 
@@ -354,7 +355,7 @@ class _Solution:
     warm_started: bool
 
 
-class _QP:
+class _QP(ABC):
     """The OSQP problem of one experiment; its first ``n * nu`` variables are ``v = u_{k+1}``.
 
     A formulation (subclass) gives the variables' size, the constant Hessian ``P``, the group
@@ -392,12 +393,13 @@ class _QP:
     size: int
     equality = None  # sparse (m_eq, size) or None
 
+    @abstractmethod
     def _build(self, problem):
         """Set ``size`` (and the equality block); return the constant Hessian P (sparse)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _linear_cost(self, u_window: np.ndarray, e_window: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """Linear term q of the QP for this trial."""
 
     def _equality_rhs(self, u_window: np.ndarray, e_window: np.ndarray) -> np.ndarray:
         return np.zeros(0)
@@ -405,12 +407,13 @@ class _QP:
     def _zero_rhs(self) -> np.ndarray:
         return np.zeros(0 if self.equality is None else self.equality.shape[0])
 
+    @abstractmethod
     def _predicted_error(self, x: np.ndarray, u_window: np.ndarray, e_window: np.ndarray) -> np.ndarray:
         """``e_k - H du`` on the window, the next trial's error as the model predicts it."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _total_offset(self, u_window: np.ndarray, base: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """Offset of the predicted total input that does not depend on the QP variable."""
 
     def _extend(self, matrix):
         """Rows acting on v, padded with zero columns for the other variables (csr)."""
