@@ -124,7 +124,7 @@ def test_lower_gains_amplify_less(lifted):
     # checked here on the lifted Example 5.1 loop.
     amplification = [noise_covariance(lifted, eta, SIGMA**2).amplification for eta in (1.0, 4.0, 9.2, 15.0)]
     assert np.all(np.diff(amplification) > 0)
-    assert 1.0 < amplification[0]
+    assert amplification[0] > 1.0  # learning amplifies noise even at a low gain
     scalar = [scalar_error_variance(x, 1.0) for x in (0.2, 0.6, 1.0, 1.4, 1.8)]
     assert np.all(np.diff(scalar) > 0)
 
