@@ -11,6 +11,7 @@ Run: ``python bench/bench_ode.py``
 from __future__ import annotations
 
 import time
+import timeit
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -41,13 +42,9 @@ def scipy_trial(u: np.ndarray) -> np.ndarray:
     return y
 
 
-def best_of(function, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return min(times)
+def best_of(function, repeats: int = 5) -> float:
+    """Fastest of ``repeats`` single calls, in seconds."""
+    return min(timeit.repeat(function, number=1, repeat=repeats))
 
 
 def main() -> None:

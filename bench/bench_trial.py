@@ -8,6 +8,7 @@ same state-space loop. Run: ``python bench/bench_trial.py``.
 from __future__ import annotations
 
 import time
+import timeit
 
 import numpy as np
 
@@ -30,13 +31,9 @@ def python_loop(loop, u_ff, r):
     return y
 
 
-def best_of(function, repeats=5):
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return min(times)
+def best_of(function, repeats: int = 5) -> float:
+    """Fastest of ``repeats`` single calls, in seconds."""
+    return min(timeit.repeat(function, number=1, repeat=repeats))
 
 
 def main():

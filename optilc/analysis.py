@@ -609,12 +609,11 @@ def _certify_set(law, problem, nominal: Certificate, plant_set) -> Certificate:
         raise SpecError("uncertainty sets are not supported with the parameterised law yet (its parameter "
                         "iteration is certified on the design model only)", path="uncertainty")
     rows = [("design model", nominal.spectral_radius, nominal.max_singular_value)]
+    # The law's matrices are those of the design model (built once); each plant's lifted H changes.
+    frequency_only = law.name == "fir" and nominal.convergence.method == "frequency condition"
+    linear = None if frequency_only else law.linear_model(problem)
     for index, loop in enumerate(plant_set.covered):
-        # The law's matrices are those of the design model; the plant's lifted H changes.
-        other = LearningProblem(loop=loop, samples=problem.samples)
-        delay = nominal.delay
-        lifted = other.lifted(delay)
-        linear = None if (is_long(lifted) and law.name == "fir") else law.linear_model(problem)
+        lifted = LearningProblem(loop=loop, samples=problem.samples).lifted(nominal.delay)
         result = _law_convergence(law, linear, lifted)
         rows.append((f"plant {index + 1}: {loop.plant.description}", result.spectral_radius,
                      result.max_singular_value))
@@ -637,8 +636,17 @@ def _certify_set(law, problem, nominal: Certificate, plant_set) -> Certificate:
                    set_description=plant_set.description, nominal=nominal.convergence, statement=statement)
 
 
-def _fir_long_certificate(law, problem) -> Certificate:
-    lifted = problem.lifted(law._workspace(problem, law.delay).delay)
+def _single_plant_certificate(law, lifted: LiftedSystem, result: Convergence, statement: str, *,
+                              eta_ranges: tuple, deadbeat, condition: float, **extra) -> Certificate:
+    """A design-model-only Certificate; the fields derived from ``lifted`` are filled here."""
+    return Certificate(
+        law=law.name, convergence=result, delay=lifted.delay, relative_degree=lifted.relative_degree,
+        window=lifted.samples, first_markov=lifted.first_markov, eta_range_asymptotic=eta_ranges[0],
+        eta_range_monotone=eta_ranges[1], deadbeat_gain=deadbeat, condition_number=condition, robust=None,
+        plants=1, statement=statement, **extra)
+
+
+def _fir_long_certificate(law, lifted: LiftedSystem) -> Certificate:
     result = frequency_condition(law, lifted)
     statement = (f"Long trial ({lifted.samples}-sample window, beyond the dense limit of {DENSE_LIMIT}): the FIR "
                  f"law's frequency condition max_w |Q (1 - L P)| on the design model is {result.spectral_radius:.4g}"
@@ -646,19 +654,16 @@ def _fir_long_certificate(law, problem) -> Certificate:
                  + ". This is the condition of the infinite-length trial, not a finite-N proof; no lifted "
                    "eigenvalues or singular values were computed. No plant-model mismatch is covered by this "
                    "certificate.")
-    return Certificate(
-        law=law.name, convergence=result, delay=lifted.delay, relative_degree=lifted.relative_degree,
-        window=lifted.samples, first_markov=lifted.first_markov,
-        eta_range_asymptotic=_asymptotic_range(np.linalg.eigvals(lifted.first_markov)),
-        eta_range_monotone=None, deadbeat_gain=None, condition_number=float("nan"),
-        robust=None, plants=1, statement=statement)
+    return _single_plant_certificate(
+        law, lifted, result, statement, eta_ranges=(_asymptotic_range(np.linalg.eigvals(lifted.first_markov)), None),
+        deadbeat=None, condition=float("nan"))
 
 
 def _certify_one(law, problem) -> Certificate:
     if getattr(law, "name", "") == "fir":
-        lifted = problem.lifted(law._workspace(problem, law.delay).delay)
+        lifted = problem.lifted(law.init(problem).delay)
         if is_long(lifted):
-            return _fir_long_certificate(law, problem)
+            return _fir_long_certificate(law, lifted)
     linear = law.linear_model(problem)
     lifted = linear.lifted
     square = lifted.ny == lifted.nu
@@ -671,21 +676,14 @@ def _certify_one(law, problem) -> Certificate:
     if is_long(lifted):
         return _long_certificate(law, linear, deadbeat)
     result = convergence(lifted, linear.A, Q=linear.Q)
-    return Certificate(
-        law=law.name,
-        convergence=result,
-        delay=lifted.delay,
-        relative_degree=lifted.relative_degree,
-        window=lifted.samples,
-        first_markov=lifted.first_markov,
-        eta_range_asymptotic=eta_range(lifted) if square else None,
-        eta_range_monotone=eta_range(lifted, criterion="singular_value") if square else None,
-        deadbeat_gain=deadbeat,
-        condition_number=condition_number(lifted),
-        robust=None,
-        plants=1,
-        statement=_statement(result, lifted),
-    )
+    return _single_plant_certificate(law, lifted, result, _statement(result, lifted),
+                                     eta_ranges=_eta_ranges(lifted) if square else (None, None),
+                                     deadbeat=deadbeat, condition=condition_number(lifted))
+
+
+def _eta_ranges(lifted: LiftedSystem) -> tuple:
+    """(asymptotic, monotone) admissible scalar gains of a square lifted model."""
+    return eta_range(lifted), eta_range(lifted, criterion="singular_value")
 
 
 def _parameterised_certificate(law, problem, linear, deadbeat) -> Certificate:
@@ -705,13 +703,10 @@ def _parameterised_certificate(law, problem, linear, deadbeat) -> Certificate:
         + ", to the fixed point whose error is the limit the basis allows with this target law. "
         "Bounds on theta, u_ff or its rate are not covered by this linear analysis. "
         "No plant-model mismatch is covered by this certificate.")
-    return Certificate(
-        law=law.name, convergence=result, delay=lifted.delay, relative_degree=lifted.relative_degree,
-        window=lifted.samples, first_markov=lifted.first_markov,
-        eta_range_asymptotic=eta_range(lifted) if lifted.ny == lifted.nu else None,
-        eta_range_monotone=eta_range(lifted, criterion="singular_value") if lifted.ny == lifted.nu else None,
-        deadbeat_gain=deadbeat, condition_number=condition_number(lifted), robust=None, plants=1,
-        statement=statement, parameter_iteration=iteration)
+    return _single_plant_certificate(law, lifted, result, statement,
+                                     eta_ranges=_eta_ranges(lifted) if lifted.ny == lifted.nu else (None, None),
+                                     deadbeat=deadbeat, condition=condition_number(lifted),
+                                     parameter_iteration=iteration)
 
 
 def _long_certificate(law, linear, deadbeat) -> Certificate:
@@ -724,12 +719,9 @@ def _long_certificate(law, linear, deadbeat) -> Certificate:
             path="task.samples")
     result = long_trial_convergence(lifted, linear.A)
     square = lifted.ny == lifted.nu
-    return Certificate(
-        law=law.name, convergence=result, delay=lifted.delay, relative_degree=lifted.relative_degree,
-        window=lifted.samples, first_markov=lifted.first_markov,
-        eta_range_asymptotic=_asymptotic_range(np.linalg.eigvals(lifted.first_markov)) if square else None,
-        eta_range_monotone=None, deadbeat_gain=deadbeat, condition_number=float("nan"),
-        robust=None, plants=1, statement=_statement(result, lifted))
+    asymptotic = _asymptotic_range(np.linalg.eigvals(lifted.first_markov)) if square else None
+    return _single_plant_certificate(law, lifted, result, _statement(result, lifted), eta_ranges=(asymptotic, None),
+                                     deadbeat=deadbeat, condition=float("nan"))
 
 
 def _statement(result: Convergence, lifted: LiftedSystem) -> str:
