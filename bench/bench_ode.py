@@ -3,7 +3,8 @@
 Plant: a damped pendulum (optilc.plants.ode.OdePlant from safe expressions), sampled at 10 ms,
 fixed-step RK4 with 4 sub-steps compiled into one ``mapaccum`` function per trial. Reference: a
 plain Python loop over samples calling ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-8) with the
-input held over each sample, as a user without CasADi would write it.
+input held over each sample, as a user without CasADi would write it. The CVODES column is the
+same plant with ``integrator="cvodes"`` (tolerance 1e-10) inside the same compiled ``mapaccum``.
 
 Run: ``python bench/bench_ode.py``
 """
@@ -49,7 +50,8 @@ def best_of(function, repeats: int = 5) -> float:
 
 def main() -> None:
     rng = np.random.default_rng(0)
-    print(f"{'N':>6} {'casadi build+1st [ms]':>22} {'casadi [ms]':>12} {'scipy loop [ms]':>16} {'max |dy| [rad]':>15}")
+    print(f"{'N':>6} {'casadi build+1st [ms]':>22} {'casadi RK4 [ms]':>16} {'casadi CVODES [ms]':>19} "
+          f"{'scipy loop [ms]':>16} {'max |dy| RK4 [rad]':>19} {'max |dy| CVODES':>16}")
     for samples in (500, 2000, 8000):
         u = 0.05 * np.sin(np.arange(samples) * DT) + 0.01 * rng.standard_normal(samples)
         plant = pendulum(4)
@@ -57,11 +59,14 @@ def main() -> None:
         y = plant.simulate(u[:, None])[:, 0]
         first = time.perf_counter() - start
         later = best_of(lambda: plant.simulate(u[:, None]), 5)
+        stiff = plant.with_integrator("cvodes", tolerance=1e-10)
+        y_cvodes = stiff.simulate(u[:, None])[:, 0]
+        adaptive = best_of(lambda: stiff.simulate(u[:, None]), 3)
         start = time.perf_counter()
         reference = scipy_trial(u)
         loop = time.perf_counter() - start
-        print(f"{samples:>6} {first * 1e3:>22.1f} {later * 1e3:>12.2f} {loop * 1e3:>16.0f} "
-              f"{np.max(np.abs(y - reference)):>15.1e}")
+        print(f"{samples:>6} {first * 1e3:>22.1f} {later * 1e3:>16.2f} {adaptive * 1e3:>19.1f} {loop * 1e3:>16.0f} "
+              f"{np.max(np.abs(y - reference)):>19.1e} {np.max(np.abs(y_cvodes - reference)):>16.1e}")
 
 
 if __name__ == "__main__":

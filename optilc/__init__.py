@@ -14,17 +14,19 @@ from .analysis import (Assessment, Certificate, Convergence, EtaRange, assess, c
                        condition_number, convergence, deadbeat_gain, eta_range, fixed_point)
 from .errors import DimensionError, InfeasibleDesign, OptilcError, SolverFailure, SpecError
 from .ilc import Disturbances, History, LearningProblem, run
-from .laws import (LearningLaw, LiftedMatrix, LinearLearning, PreviousFeedback, PType, QFilter,
+from .laws import (LearningLaw, LiftedMatrix, LinearLearning, NewtonIlc, PreviousFeedback, PType, QFilter,
                    ZeroPhaseLowPass)
 from .lifted import LiftedSystem, lift, markov_parameters
+from .nonlinear import GainBounds, NewtonCertificate, TrialMap, gain_bounds, newton_certificate
 from .plants import LinearPlant
+from .prefilter import DiscretePrefilter, LeadLagPrefilter
 from .sim import TrialRecord, TwoDofLoop
 
 __all__ = [
-    "Assessment", "Certificate", "Convergence", "DimensionError", "Disturbances", "EtaRange",
-    "History", "InfeasibleDesign", "LearningLaw", "LearningProblem", "LiftedMatrix", "LiftedSystem",
-    "LinearLearning", "LinearPlant", "OptilcError", "PType", "PreviousFeedback", "QFilter",
-    "SolverFailure", "SpecError", "TrialRecord", "TwoDofLoop", "ZeroPhaseLowPass", "__version__",
-    "assess", "certify", "condition_number", "convergence", "deadbeat_gain", "eta_range",
-    "fixed_point", "lift", "markov_parameters", "run",
+    "Assessment", "Certificate", "Convergence", "DimensionError", "DiscretePrefilter", "Disturbances", "EtaRange",
+    "GainBounds", "History", "InfeasibleDesign", "LeadLagPrefilter", "LearningLaw", "LearningProblem", "LiftedMatrix", "LiftedSystem",
+    "LinearLearning", "LinearPlant", "NewtonCertificate", "NewtonIlc", "OptilcError", "PType", "PreviousFeedback", "QFilter",
+    "SolverFailure", "SpecError", "TrialMap", "TrialRecord", "TwoDofLoop", "ZeroPhaseLowPass", "__version__",
+    "assess", "certify", "condition_number", "convergence", "deadbeat_gain", "eta_range", "gain_bounds",
+    "fixed_point", "lift", "markov_parameters", "newton_certificate", "run",
 ]

@@ -594,10 +594,27 @@ def certify(law, problem, *, plant_set=None) -> Certificate:
     -------
     Certificate
     """
-    nominal = _certify_one(law, problem)
+    nominal = _linearisation_caveats(_certify_one(law, problem), problem.loop)
     if plant_set is None:
         return nominal
     return _certify_set(law, problem, nominal, plant_set)
+
+
+def _linearisation_caveats(certificate: Certificate, loop) -> Certificate:
+    """Say what a certificate computed on a linear model leaves out of a non-linear loop."""
+    import dataclasses
+
+    notes = []
+    if hasattr(loop.plant, "linearise"):
+        notes.append("The plant is non-linear: this certificate is for its linearisation at the initial "
+                     "state with zero input (exact Jacobians of the one-sample map), a local result; "
+                     "the trials run the non-linear plant.")
+    if getattr(loop, "actuator", None) is not None:
+        notes.append(f"Actuator limits ({loop.actuator.description}) are not covered: the linear analysis "
+                     "holds while they do not bind.")
+    if not notes:
+        return certificate
+    return dataclasses.replace(certificate, statement=" ".join([*notes, certificate.statement]))
 
 
 def _certify_set(law, problem, nominal: Certificate, plant_set) -> Certificate:
@@ -785,6 +802,10 @@ def assess(history, law, problem) -> Assessment:
     window from the simulated trial-0 error; samples before the window (``t < d``) cannot be
     changed by learning and are carried unchanged.
     """
+    if getattr(law, "nonlinear", False):
+        # A non-linear law (Newton ILC) has no lifted model to predict with; its linear_model
+        # says so and names the non-linear certificate to use instead.
+        law.linear_model(problem)
     delay = law.init(problem).delay
     lifted = problem.lifted(delay)
     d, n = lifted.delay, lifted.samples

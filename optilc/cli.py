@@ -68,6 +68,8 @@ def _validate(args) -> int:
     from . import design, spec
 
     loaded = spec.load(args.spec)
+    if loaded.plant.kind == "planar_manipulator":
+        return _validate_robot(args, loaded)
     built = design.build(loaded)
     _say(f"optilc: {args.spec} is a valid spec ({loaded.name}: {built.law.name} learning, "
          f"{loaded.task.samples} samples, {loaded.verify.trials} trials)")
@@ -82,6 +84,8 @@ def _design(args) -> int:
     loaded = spec.load(args.spec)
     out_dir = Path(args.out) if args.out else Path("reports") / loaded.name
     report.check_output(out_dir, force=args.force)
+    if loaded.plant.kind == "planar_manipulator":
+        return _design_robot(loaded, out_dir, args, progress, started)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
         built = design.build(loaded)
@@ -112,14 +116,65 @@ def _design(args) -> int:
     studies = _generalisation(loaded, built, runs[0].history, progress)
     drawn = _drawn_plants(built, progress)
     noise = None
-    if loaded.verify.noise.runs > 0 and loaded.verify.noise.output_std > 0:
-        from .studies import noise_study
+    sources = loaded.verify.noise
+    if sources.runs > 0 and max(sources.output_std, sources.output_disturbance_std, sources.input_disturbance_std) > 0:
+        from .monte_carlo import monte_carlo_study
 
-        noise = noise_study(built, runs=loaded.verify.noise.runs)
+        noise = monte_carlo_study(built, runs=sources.runs)
         progress(f"noise: {noise.runs} Monte Carlo runs, last-trial measured RMS {noise.measured_rms_mean[-1]:.4g} "
                  f"against the predicted stationary {noise.predicted_rms:.4g}")
-    model = report.build(built, certificate, runs, generalisation=studies, drawn=drawn, noise=noise)
+    delays = None
+    if loaded.verify.delay_study is not None:
+        from .delay_study import delay_study_of_design
+
+        delays = delay_study_of_design(built)
+        progress("delay study: " + "; ".join(
+            f"d = {c.delay}: rho < 1 for eta in "
+            + ("none" if c.eta_range_asymptotic.empty else f"({c.eta_range_asymptotic.low:.4g}, "
+               f"{c.eta_range_asymptotic.high:.4g})") for c in delays.cases))
+    identified = None
+    if loaded.verify.identification is not None:
+        from .trial_identification import identification_study
+
+        identified = identification_study(built)
+        progress(f"identification: estimated delay {identified.estimate.delay} (true {identified.true_delay}), "
+                 f"{identified.coverage:.0%} of the true Markov parameters inside their intervals")
+    bounds = _gain_bounds(built, runs[0].history, progress)
+    schemes = None
+    if loaded.compare:
+        from .comparison import compare_laws
+
+        schemes = compare_laws(built, primary_certificate=certificate, primary_history=runs[0].history,
+                               progress=progress)
+    model = report.build(built, certificate, runs, generalisation=studies, drawn=drawn, noise=noise,
+                         delay_study=delays, identification=identified, schemes=schemes, gain_bounds=bounds)
     written = report.write(model, out_dir, force=args.force)
+    progress(f"wrote {', '.join(str(p) for p in written)} in {time.perf_counter() - started:.2f} s")
+    return EXIT_OK
+
+
+def _validate_robot(args, loaded) -> int:
+    from . import robot
+
+    built = robot.build(loaded)
+    laws = ", ".join(law.name for law in built.laws)
+    _say(f"optilc: {args.spec} is a valid spec ({loaded.name}: {built.plant.n}-link arm, {laws} learning, "
+         f"{built.trajectory.samples} samples, {loaded.verify.trials} trials)")
+    return EXIT_OK
+
+
+def _design_robot(loaded, out_dir, args, progress, started) -> int:
+    """The robot pipeline (plant.kind: planar_manipulator): robot.build -> verify -> compare report."""
+    from . import report, robot
+    from .report import compare
+
+    built = robot.build(loaded)
+    progress(f"{built.plant.n}-link arm, {built.trajectory.samples} samples, laws {', '.join(l.name for l in built.laws)}")
+    study = robot.verify(built, progress=progress)
+    if not study.step_check.passed:
+        progress(f"warning: halving the integration step changes q by {study.step_check.max_change:.3g} rad "
+                 f"(> {study.step_check.tolerance:g}); raise task.substeps")
+    written = report.write(compare.build(study), out_dir, force=args.force)
     progress(f"wrote {', '.join(str(p) for p in written)} in {time.perf_counter() - started:.2f} s")
     return EXIT_OK
 
@@ -133,6 +188,25 @@ def _synthesis_line(result) -> str:
     if solver:
         parts.append(f"{solver} {getattr(result, 'status', '')} in {getattr(result, 'solve_time', float('nan')):.2f} s")
     return ", ".join(parts)
+
+
+def _gain_bounds(built, history, progress):
+    """[SA] 5.4.2 gain bounds along the design-model trials of a non-linear loop (None for LTI loops)."""
+    if not (hasattr(built.loop.plant, "linearise") or built.loop.actuator is not None):
+        return None
+    from .nonlinear import gain_bounds
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UserWarning)
+        bounds = gain_bounds(built.loop, history, reference=built.reference,
+                             output_disturbance=built.disturbances.output,
+                             input_disturbance=built.disturbances.input)
+    for warning in caught:
+        progress(f"warning: {warning.message}")
+    if bounds.g_low is not None:
+        progress(f"gain bounds: g(t) in [{bounds.g_low:.4g}, {bounds.g_high:.4g}] along {bounds.trials} trials"
+                 + ("" if bounds.eta_range.empty else f": P-type admissible for 0 < eta < {bounds.eta_range.high:.4g}"))
+    return bounds
 
 
 def _drawn_plants(built, progress) -> tuple:

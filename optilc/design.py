@@ -19,7 +19,7 @@ from .ilc import Disturbances
 from .laws import LearningLaw, LiftedMatrix, PreviousFeedback, PType, QFilter, ZeroPhaseLowPass
 from .sim import TwoDofLoop
 
-__all__ = ["Design", "build", "build_law", "signal_array"]
+__all__ = ["Design", "build", "build_law", "law_of", "signal_array"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,12 +85,20 @@ def build(spec, *, variables: dict[str, float] | None = None, reference_scale: f
     plant = plants.build(spec.plant, dt=dt, path="plant", default_domain="continuous", variables=values)
     feedback = (None if spec.feedback is None else
                 plants.build(spec.feedback, dt=dt, path="feedback", default_domain="discrete", variables=values))
+    actuator = None
+    if spec.actuator is not None:
+        from .sim import Actuator
+
+        actuator = Actuator(lower=spec.actuator.lower, upper=spec.actuator.upper, rate=spec.actuator.rate)
     try:
-        loop = TwoDofLoop(plant=plant, feedback=feedback, structure=spec.structure)
+        loop = TwoDofLoop(plant=plant, feedback=feedback, structure=spec.structure, actuator=actuator,
+                          prefilter=_prefilter(spec))
     except SpecError:
         raise
     except ValueError as error:
-        raise SpecError(str(error), path="feedback") from None
+        message = str(error)
+        raise (SpecError(message) if message.startswith("actuator") else
+               SpecError(message, path="feedback")) from None
     actual_loop = None
     if spec.verify.actual is not None:
         actual = plants.build(spec.verify.actual, dt=dt, path="verify.actual", default_domain="continuous",
@@ -110,23 +118,64 @@ def build(spec, *, variables: dict[str, float] | None = None, reference_scale: f
             disturbance.output, t=t, channels=plant.ny, path="task.disturbance.output", base_dir=base),
         input=None if disturbance.input is None else signal_array(
             disturbance.input, t=t, channels=plant.nu, path="task.disturbance.input", base_dir=base),
-        noise_std=spec.verify.noise.output_std, seed=spec.verify.noise.seed)
+        noise_std=spec.verify.noise.output_std, seed=spec.verify.noise.seed,
+        output_varying_std=spec.verify.noise.output_disturbance_std,
+        input_varying_std=spec.verify.noise.input_disturbance_std,
+        varying_pole=spec.verify.noise.disturbance_pole)
     from .plant_sets import build_plant_set
 
     plant_set = build_plant_set(spec, loop, variables=values)
-    synthesis = None
-    if _synthesised(spec.learning):
-        try:
-            law, synthesis = synthesise_law(spec.learning, loop=loop, plant_set=plant_set, samples=samples)
-        except SpecError as error:
-            if error.path:
-                raise
-            raise SpecError(error.message, path="learning") from None
-    else:
-        law = build_law(spec.learning, base_dir=base, t=t, dt=dt, reference=reference, variables=values)
-    _check_law(law, loop, samples)
+    law, synthesis = law_of(spec.learning, spec=spec, loop=loop, plant_set=plant_set, t=t, reference=reference,
+                            variables=values, disturbances=disturbances)
     return Design(spec=spec, loop=loop, actual_loop=actual_loop, law=law, t=t, reference=reference,
                   disturbances=disturbances, plant_set=plant_set, synthesis=synthesis)
+
+
+def law_of(learning, *, spec, loop: TwoDofLoop, plant_set, t: np.ndarray, reference: np.ndarray,
+           variables: dict[str, float], disturbances: Disturbances | None = None, path: str = "learning"):
+    """The law of one learning section, synthesised or built, checked on the design loop.
+
+    Parameters
+    ----------
+    learning : LearningSpec
+        ``spec.learning`` or one entry of ``spec.compare``.
+    path : str
+        Key path of the section (``"learning"`` or ``"compare[1]"``): errors are reported there.
+
+    Returns
+    -------
+    (LearningLaw, result or None)
+        The law and its synthesis result (None for laws that are given, not synthesised).
+    """
+    samples = t.size
+    try:
+        synthesis = None
+        if _synthesised(learning):
+            try:
+                law, synthesis = synthesise_law(learning, loop=loop, plant_set=plant_set, samples=samples)
+            except SpecError as error:
+                if error.path:
+                    raise
+                raise SpecError(error.message, path="learning") from None
+        else:
+            law = build_law(learning, base_dir=spec.base_dir, t=t, dt=spec.dt, reference=reference,
+                            variables=variables)
+        _check_law(law, loop, samples, reference=reference, disturbances=disturbances)
+    except SpecError as error:
+        if path == "learning" or not (error.path or "").startswith("learning"):
+            raise
+        raise SpecError(error.message, path=path + error.path[len("learning"):]) from None
+    return law, synthesis
+
+
+def _prefilter(spec):
+    """The spec's set-point pre-filter (None: the loop's default, or the feed-forward structure)."""
+    if spec.prefilter is None:
+        return None
+    from .prefilter import LeadLagPrefilter
+
+    q = spec.prefilter
+    return LeadLagPrefilter(alpha=q.alpha, beta=q.beta, gain=q.gain, method=q.method)
 
 
 def _synthesised(learning) -> bool:
@@ -190,7 +239,7 @@ def synthesise_law(learning, *, loop: TwoDofLoop, plant_set, samples: int):
         lifted = [problem.lifted(delay) for problem in problems]
         result = lifted_matrix([item.H for item in lifted], structure=learning.structure,
                                bandwidth=learning.bandwidth, noise_weight=learning.noise_weight,
-                               block=(loop.nu, loop.ny))
+                               block=(loop.learned_channels, loop.ny))
         return LiftedMatrix(A=np.asarray(result.A), delay=learning.delay), result
     if law_name == "fir":
         from .laws.fir import FirLaw
@@ -205,12 +254,13 @@ def synthesise_law(learning, *, loop: TwoDofLoop, plant_set, samples: int):
     raise SpecError(f"unknown synthesised law {law_name!r}", path="learning.law")
 
 
-def _check_law(law: LearningLaw, loop: TwoDofLoop, samples: int) -> None:
+def _check_law(law: LearningLaw, loop: TwoDofLoop, samples: int, *, reference: np.ndarray | None = None,
+               disturbances: Disturbances | None = None) -> None:
     """Initialise the law once on the design loop, so ``validate`` catches what ``design`` would."""
     from .errors import DimensionError
     from .ilc import LearningProblem
 
-    problem = LearningProblem(loop=loop, samples=samples)
+    problem = LearningProblem(loop=loop, samples=samples, reference=reference, disturbances=disturbances)
     if problem.relative_degree >= samples:
         raise SpecError(f"expected more samples than the loop's relative degree "
                         f"{problem.relative_degree}, got {samples}", path="task.samples")
@@ -245,6 +295,11 @@ def build_law(learning, *, base_dir: Path, t: np.ndarray | None = None, dt: floa
         else:
             A = _read_csv_matrix(learning.A, base_dir=base_dir, path="learning.A")
         return LiftedMatrix(A=A, delay=learning.delay)
+    if learning.law == "newton":
+        from .laws.newton import NewtonIlc
+
+        return NewtonIlc(beta=learning.beta, method=learning.method, regularisation=learning.regularisation,
+                         delay=learning.delay, tolerance=learning.tolerance, max_iterations=learning.max_iterations)
     raise SpecError(f"unknown law {learning.law!r}", path="learning.law")
 
 

@@ -31,15 +31,23 @@ class LearningProblem:
         Design model of the loop.
     samples : int
         Trial length N.
+    reference : (N, ny) ndarray or None
+        The task's reference, for laws that simulate the design model themselves (Newton ILC
+        builds the trial map ``u_ff -> y`` from it); None when not given.
+    disturbances : Disturbances or None
+        The task's repetitive disturbances (same use); None when not given.
     """
 
     loop: TwoDofLoop
     samples: int
+    reference: np.ndarray | None = None
+    disturbances: Disturbances | None = None
     _lifted: dict = field(default_factory=dict, repr=False)
 
     @property
     def nu(self) -> int:
-        return self.loop.nu
+        """Channels of the learned signal (the loop's ``learned_channels``: nu, or ny for a pre-filter)."""
+        return self.loop.learned_channels
 
     @property
     def ny(self) -> int:
@@ -55,7 +63,7 @@ class LearningProblem:
 
     @cached_property
     def markov(self) -> np.ndarray:
-        """(2N + order, ny, nu) Markov parameters of the design map u_ff -> y."""
+        """(2N + order, ny, nu) Markov parameters of the design map u_ff -> y (rho -> y: T)."""
         system = self._feedforward_system
         return markov_parameters(system, 2 * self.samples + system.nstates + 1)
 
@@ -97,12 +105,38 @@ class Disturbances:
         Standard deviation of white measurement noise, new every trial.
     seed : int
         Seed of ``numpy.random.default_rng`` for the noise.
+    output_varying_std, input_varying_std : float
+        Standard deviation of non-repetitive output / input disturbances, new every trial
+        (stationary first-order noise, :func:`optilc.noise.coloured_noise`), added to the
+        repetitive ones. Drawn after the measurement noise of the same trial, output first.
+    varying_pole : float
+        AR(1) pole of those disturbances in [0, 1) (0: white).
     """
 
     output: np.ndarray | None = None
     input: np.ndarray | None = None
     noise_std: float = 0.0
     seed: int = 0
+    output_varying_std: float = 0.0
+    input_varying_std: float = 0.0
+    varying_pole: float = 0.0
+
+    def trial_signals(self, rng, samples: int, ny: int, nu: int):
+        """(noise, output disturbance, input disturbance) of one trial; None where zero.
+
+        Draw order (fixed, so seeded runs are reproducible): noise, output, input.
+        """
+        from .noise import coloured_noise
+
+        noise = self.noise_std * rng.standard_normal((samples, ny)) if self.noise_std > 0 else None
+        output, inputs = self.output, self.input
+        if self.output_varying_std > 0:
+            varying = coloured_noise(rng, samples, ny, std=self.output_varying_std, pole=self.varying_pole)
+            output = varying if output is None else output + varying
+        if self.input_varying_std > 0:
+            varying = coloured_noise(rng, samples, nu, std=self.input_varying_std, pole=self.varying_pole)
+            inputs = varying if inputs is None else inputs + varying
+        return noise, output, inputs
 
 
 @dataclass(frozen=True)
@@ -207,18 +241,20 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
     samples = reference.shape[0]
     disturbances = disturbances or Disturbances()
     plant_loop = actual or loop
-    if (plant_loop.nu, plant_loop.ny) != (loop.nu, loop.ny) or abs(plant_loop.dt - loop.dt) > 1e-12 * loop.dt:
-        raise DimensionError("the actual loop must have the design loop's channels and sample time")
-    workspace = law.init(LearningProblem(loop=loop, samples=samples))
-    u = np.zeros((samples, loop.nu)) if u0 is None else _as_signal(u0, samples, loop.nu, "u0").copy()
+    if (plant_loop.nu, plant_loop.ny, plant_loop.learned_channels) != (loop.nu, loop.ny, loop.learned_channels) \
+            or abs(plant_loop.dt - loop.dt) > 1e-12 * loop.dt:
+        raise DimensionError("the actual loop must have the design loop's channels, structure and sample time")
+    workspace = law.init(LearningProblem(loop=loop, samples=samples, reference=reference,
+                                         disturbances=disturbances))
+    channels = loop.learned_channels
+    u = np.zeros((samples, channels)) if u0 is None else _as_signal(u0, samples, channels, "u0").copy()
     rng = np.random.default_rng(disturbances.seed)
     records, params = [], []
     for k in range(trials + 1):
         params.append(law.state(workspace) if hasattr(law, "state") else None)
-        noise = (disturbances.noise_std * rng.standard_normal((samples, loop.ny))
-                 if disturbances.noise_std > 0 else None)
-        record = plant_loop.simulate(u, reference, output_disturbance=disturbances.output,
-                                     input_disturbance=disturbances.input, noise=noise)
+        noise, output, inputs = disturbances.trial_signals(rng, samples, loop.ny, loop.nu)
+        record = plant_loop.simulate(u, reference, output_disturbance=output, input_disturbance=inputs,
+                                     noise=noise)
         records.append(record)
         if progress:
             print(f"optilc: trial {k:3d}: error norm {np.linalg.norm(record.e):.4e}", file=sys.stderr)

@@ -243,3 +243,49 @@ def _solve_lyapunov(M: np.ndarray, forcing: np.ndarray, rho: float) -> np.ndarra
         raise SolverFailure(f"the discrete Lyapunov solution has relative residual "
                             f"{residual / scale:.3g} {hint}")
     return X
+
+
+def coloured_noise(rng: np.random.Generator, samples: int, channels: int, *, std: float,
+                   pole: float = 0.0) -> np.ndarray:
+    """Stationary first-order (AR(1)) Gaussian noise, independent per channel.
+
+    ``d(0) ~ N(0, std^2)`` and ``d(t) = pole d(t-1) + sqrt(1 - pole^2) std w(t)`` with white
+    ``w ~ N(0, 1)``, so every sample has variance ``std^2`` and the covariance is
+    ``std^2 pole^|i - j|`` (:func:`ar1_covariance`); ``pole = 0`` is white noise.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Seeded generator; ``samples * channels`` normal draws are taken from it (time-major).
+    samples, channels : int
+    std : float
+        Stationary standard deviation (>= 0).
+    pole : float
+        AR(1) pole in [0, 1).
+
+    Returns
+    -------
+    (samples, channels) ndarray
+    """
+    if not (std >= 0 and np.isfinite(std)):
+        raise SpecError(f"expected a non-negative standard deviation, got {std!r}")
+    if not 0.0 <= pole < 1.0:
+        raise SpecError(f"expected a pole in [0, 1), got {pole!r}")
+    white = rng.standard_normal((samples, channels))
+    if pole == 0.0:
+        return std * white
+    from scipy.signal import lfilter
+
+    out = np.empty((samples, channels))
+    out[0] = std * white[0]
+    if samples > 1:
+        gain = std * np.sqrt(1.0 - pole ** 2)
+        out[1:] = lfilter([gain], [1.0, -pole], white[1:], axis=0, zi=pole * out[:1])[0]
+    return out
+
+
+def ar1_covariance(samples: int, *, std: float, pole: float = 0.0) -> np.ndarray:
+    """(samples, samples) covariance ``std^2 pole^|i - j|`` of :func:`coloured_noise` (one channel)."""
+    index = np.arange(samples)
+    lags = np.abs(index[:, None] - index[None, :])
+    return std ** 2 * (pole ** lags if pole > 0 else (lags == 0).astype(float))

@@ -7,9 +7,24 @@ Feed-forward structure (Fig. 5.2b)::
     u_fb(t) = K e_m (t)                           (any LTI controller K)
     plant input = u_ff(t) + u_fb(t) + d(t)        (input disturbance d)
 
-One sample of the loop is a CasADi SX function of ``z = [x_plant; x_controller]`` and
-``w = [u_ff; r; v; d; n]``; ``mapaccum`` turns it into one compiled function over the whole
-trial, so there is no Python loop over samples.
+Set-point pre-filter structure (Fig. 5.2a; :mod:`optilc.prefilter`)::
+
+    s(t)    = (Q r)(t) + rho(t)                   (set-point the loop tracks; rho is learned)
+    u_fb(t) = K (s - y - n)(t)                    (the plant input is K of the loop error)
+    plant input = u_fb(t) + d(t)
+    e_m(t)  = r(t) - y(t) - n(t)                  (what the learning law sees: the task error)
+
+The same compiled step serves both: in the pre-filter structure its ``r`` column carries the
+set-point s and its ``u_ff`` column zeros; ``Q r`` is filtered once per trial (scipy lfilter).
+
+An optional :class:`Actuator` sits between the controller and the plant: the commanded input
+``u_ff + u_fb`` passes a rate limiter and then a saturation before the input disturbance is
+added, ``plant input = sat(rate_limit(u_ff + u_fb)) + d``.
+
+One sample of the loop is a CasADi SX function (MX when the plant integrates with CVODES) of
+``z = [x_plant; x_controller; u_applied(previous)]`` and ``w = [u_ff; r; v; d; n]``;
+``mapaccum`` turns it into one compiled function over the whole trial, so there is no Python
+loop over samples.
 """
 
 from __future__ import annotations
@@ -20,9 +35,85 @@ import numpy as np
 
 from .errors import DimensionError, SpecError
 
-__all__ = ["TrialRecord", "TwoDofLoop"]
+__all__ = ["Actuator", "TrialRecord", "TwoDofLoop"]
 
-STRUCTURES = ("feedforward",)
+STRUCTURES = ("feedforward", "prefilter")
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """Actuator limits between the controller and the plant (a non-linear loop element).
+
+    Per sample k, with the commanded input ``c(k) = u_ff(k) + u_fb(k)``::
+
+        a(k) = a(k-1) + clip(c(k) - a(k-1), -rate*dt, rate*dt)     (rate limit, a(-1) = 0)
+        u(k) = clip(a(k), lower, upper)                            (saturation)
+
+    The rate limiter's state is the previous limited command ``a(k-1)``, which starts every
+    trial at zero (the loop at rest).
+
+    Attributes
+    ----------
+    lower, upper : (nu,) ndarray or None
+        Saturation limits of the applied input (None: unbounded on that side).
+    rate : (nu,) ndarray or None
+        Largest rate of change of the input, in input units per second (None: no rate limit).
+    """
+
+    lower: np.ndarray | None = None
+    upper: np.ndarray | None = None
+    rate: np.ndarray | None = None
+
+    def __post_init__(self):
+        for name in ("lower", "upper", "rate"):
+            value = getattr(self, name)
+            if value is not None:
+                array = np.atleast_1d(np.asarray(value, dtype=float))
+                if array.ndim != 1 or not np.all(np.isfinite(array)):
+                    raise SpecError(f"expected finite numbers (one per input or one for all), got {value!r}",
+                                    path=f"actuator.{name}")
+                object.__setattr__(self, name, array)
+        if self.rate is not None and np.any(self.rate <= 0):
+            raise SpecError(f"expected a positive rate limit, got {self.rate.tolist()}", path="actuator.rate")
+        if self.lower is not None and self.upper is not None and np.any(
+                np.broadcast_to(self.lower, np.broadcast_shapes(self.lower.shape, self.upper.shape))
+                >= np.broadcast_to(self.upper, np.broadcast_shapes(self.lower.shape, self.upper.shape))):
+            raise SpecError(f"expected lower < upper, got lower {self.lower.tolist()} and upper "
+                            f"{self.upper.tolist()}", path="actuator")
+
+    def check(self, nu: int) -> None:
+        """Refuse limits whose length is neither 1 nor the number of plant inputs."""
+        for name in ("lower", "upper", "rate"):
+            value = getattr(self, name)
+            if value is not None and value.size not in (1, nu):
+                raise DimensionError(f"actuator.{name}: expected 1 or {nu} values (one per plant input), "
+                                     f"got {value.size}")
+
+    def apply(self, command, previous, dt: float):
+        """CasADi expressions ``(applied input, new rate-limiter state)`` for one sample."""
+        import casadi as ca
+
+        limited = command
+        if self.rate is not None:
+            step = ca.DM(np.broadcast_to(self.rate * dt, (command.shape[0],)).copy())
+            limited = previous + ca.fmin(ca.fmax(command - previous, -step), step)
+        applied = limited
+        if self.lower is not None:
+            applied = ca.fmax(applied, ca.DM(np.broadcast_to(self.lower, (command.shape[0],)).copy()))
+        if self.upper is not None:
+            applied = ca.fmin(applied, ca.DM(np.broadcast_to(self.upper, (command.shape[0],)).copy()))
+        return applied, limited
+
+    @property
+    def description(self) -> str:
+        parts = []
+        if self.lower is not None or self.upper is not None:
+            low = "-inf" if self.lower is None else ", ".join(f"{v:g}" for v in self.lower)
+            high = "inf" if self.upper is None else ", ".join(f"{v:g}" for v in self.upper)
+            parts.append(f"saturation [{low}] .. [{high}]")
+        if self.rate is not None:
+            parts.append(f"rate limit {', '.join(f'{v:g}' for v in self.rate)} per s")
+        return "; ".join(parts) or "none"
 
 
 @dataclass(frozen=True)
@@ -37,10 +128,17 @@ class TrialRecord:
         Tracking error ``r - y``.
     e_measured : (N, ny) ndarray
         Error the loop and the learning law see, ``r - y - n``.
-    u_ff : (N, nu) ndarray
-        Feed-forward input applied in this trial.
+    u_ff : (N, nu) ndarray, or (N, ny) in the pre-filter structure
+        The learned signal applied in this trial: the feed-forward input (feed-forward
+        structure), or the set-point correction rho (pre-filter structure, s = Q r + rho).
     u_fb : (N, nu) ndarray
-        Feedback input ``K e_measured``.
+        Feedback input: ``K e_measured`` (feed-forward), ``K (s - y - n)`` (pre-filter).
+    u_applied : (N, nu) ndarray or None
+        Input applied to the plant (before the input disturbance): the actuator's output when
+        the loop has an :class:`Actuator`, ``u_fb`` in the pre-filter structure; None otherwise
+        (then it equals ``u_ff + u_fb``).
+    setpoint : (N, ny) ndarray or None
+        Pre-filter structure: the set-point the loop tracked, ``s = Q r + rho``; None otherwise.
     """
 
     y: np.ndarray
@@ -48,10 +146,14 @@ class TrialRecord:
     e_measured: np.ndarray
     u_ff: np.ndarray
     u_fb: np.ndarray
+    u_applied: np.ndarray | None = None
+    setpoint: np.ndarray | None = None
 
     @property
     def u(self) -> np.ndarray:
-        """(N, nu) total controller output ``u_ff + u_fb``."""
+        """(N, nu) total controller output: ``u_ff + u_fb`` (feed-forward), ``u_fb`` (pre-filter)."""
+        if self.setpoint is not None:
+            return self.u_fb
         return self.u_ff + self.u_fb
 
 
@@ -66,19 +168,23 @@ class TwoDofLoop:
     feedback : LinearPlant or None
         Controller from the measured error (ny channels) to the plant input (nu channels);
         None for pure feed-forward (open-loop) learning.
-    structure : {"feedforward"}
-        Where the learned signal enters: ``feedforward`` adds it to the plant input.
+    structure : {"feedforward", "prefilter"}
+        Where the learned signal enters: ``feedforward`` adds it to the plant input;
+        ``prefilter`` adds it to the pre-filtered set-point, ``s = Q r + rho`` (needs feedback).
+    actuator : Actuator or None
+        Saturation and rate limits of the plant input (None: the input is applied as commanded).
     """
 
     plant: object
     feedback: object | None = None
     structure: str = "feedforward"
+    actuator: Actuator | None = None
+    #: Pre-filter structure: a LeadLagPrefilter (default: a pure gain Ke = 1 / (1 - e_p)) or an
+    #: already resolved DiscretePrefilter; must be None in the feed-forward structure.
+    prefilter: object | None = None
     _trial_functions: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self):
-        if self.structure == "prefilter":
-            raise SpecError("the set-point pre-filter structure (prefilter) is not implemented yet; "
-                            "use structure: feedforward", path="structure")
         if self.structure not in STRUCTURES:
             raise SpecError(f"expected one of {', '.join(STRUCTURES)}, got {self.structure!r}", path="structure")
         k = self.feedback
@@ -94,6 +200,34 @@ class TwoDofLoop:
                                 "has an algebraic loop, which the simulator does not solve; make one "
                                 "of them strictly proper", path="feedback")
 
+        if self.actuator is not None:
+            self.actuator.check(self.plant.nu)
+            if self.plant.feedthrough:
+                raise SpecError("an actuator with limits needs a strictly proper plant (no direct "
+                                "feedthrough from input to output)", path="actuator")
+        self._resolve_prefilter()
+
+    def _resolve_prefilter(self) -> None:
+        """Pre-filter structure: check the loop has K, fix Q (gain, discretisation) on this loop."""
+        if self.structure != "prefilter":
+            if self.prefilter is not None:
+                raise SpecError("a pre-filter is used only in the pre-filter structure; expected "
+                                f"structure: prefilter, got {self.structure!r}", path="prefilter")
+            return
+        if self.feedback is None:
+            raise SpecError("the pre-filter structure learns the set-point of a feedback loop: it needs a "
+                            "feedback controller K (the plant input is K applied to the loop error)",
+                            path="feedback")
+        from .prefilter import DiscretePrefilter, LeadLagPrefilter
+
+        design = LeadLagPrefilter() if self.prefilter is None else self.prefilter
+        # An already resolved Q (a loop around an actual plant) needs no model of this loop.
+        system = None if isinstance(design, DiscretePrefilter) else self.feedforward_system()
+        resolved = design.resolve(system, dt=self.dt)
+        if resolved.ny != self.ny:
+            raise DimensionError(f"prefilter: expected {self.ny} channel(s) (the plant's outputs), got {resolved.ny}")
+        object.__setattr__(self, "prefilter", resolved)  # frozen: set once, here
+
     @property
     def dt(self) -> float:
         return self.plant.dt
@@ -103,54 +237,77 @@ class TwoDofLoop:
         return self.plant.nu
 
     @property
+    def learned_channels(self) -> int:
+        """Channels of the learned signal: nu (feed-forward u_ff) or ny (pre-filter rho)."""
+        return self.ny if self.structure == "prefilter" else self.nu
+
+    @property
     def ny(self) -> int:
         return self.plant.ny
 
     def feedforward_system(self):
-        """python-control system from ``u_ff`` to ``y``: ``(I + G K)^{-1} G`` (or G alone)."""
+        """python-control system from the learned signal to ``y``, which every law lifts.
+
+        Feed-forward: from ``u_ff``, ``(I + G K)^{-1} G`` (or G alone). Pre-filter: from rho, the
+        complementary sensitivity ``T = (I + G K)^{-1} G K``.
+        """
         import control
 
+        if self.structure == "prefilter":
+            from .prefilter import complementary_sensitivity
+
+            return complementary_sensitivity(self.plant.system, self.feedback.system)
         if self.feedback is None:
             return self.plant.system
         return control.feedback(self.plant.system, self.feedback.system, sign=-1)
 
     def with_plant(self, plant) -> TwoDofLoop:
         """The same loop around another plant (an "actual" plant differing from the model)."""
-        return TwoDofLoop(plant=plant, feedback=self.feedback, structure=self.structure)
+        # The resolved pre-filter (Ke of the design loop) goes along: Q is part of the controller.
+        return TwoDofLoop(plant=plant, feedback=self.feedback, structure=self.structure, actuator=self.actuator,
+                          prefilter=self.prefilter)
 
     def _step_function(self):
         import casadi as ca
 
         p, k = self.plant, self.feedback
+        kind = ca.MX if getattr(p, "symbolic", "SX") == "MX" else ca.SX
         nu, ny = p.nu, p.ny
         nk = 0 if k is None else k.nx
-        x, xk = ca.SX.sym("x", p.nx), ca.SX.sym("xk", nk)
-        u_ff, r, v, d, n = (ca.SX.sym(s, m) for s, m in
+        na = 0 if self.actuator is None else nu
+        x, xk, xa = kind.sym("x", p.nx), kind.sym("xk", nk), kind.sym("xa", na)
+        u_ff, r, v, d, n = (kind.sym(s, m) for s, m in
                             (("u_ff", nu), ("r", ny), ("v", ny), ("d", nu), ("n", ny)))
 
         def controller_output(error):
-            return ca.SX.zeros(nu) if k is None else k.output(xk, error)
+            return kind.zeros(nu) if k is None else k.output(xk, error)
 
         if p.feedthrough:
             # K strictly proper here (checked in __post_init__): u_fb(t) needs no e(t).
-            u_fb = controller_output(ca.SX.zeros(ny))
+            u_fb = controller_output(kind.zeros(ny))
             y = p.output(x, u_ff + u_fb + d) + v
             e_m = r - y - n
         else:
-            y = p.output(x, ca.SX.zeros(nu)) + v
+            y = p.output(x, kind.zeros(nu)) + v
             e_m = r - y - n
             u_fb = controller_output(e_m)
-        x_next = p.transition(x, u_ff + u_fb + d)
+        if self.actuator is None:
+            applied, xa_next = u_ff + u_fb, xa
+        else:
+            applied, xa_next = self.actuator.apply(u_ff + u_fb, xa, p.dt)
+        x_next = p.transition(x, applied + d)
         xk_next = xk if k is None else k.transition(xk, e_m)
-        z, w = ca.vertcat(x, xk), ca.vertcat(u_ff, r, v, d, n)
-        return ca.Function("loop_step", [z, w], [ca.vertcat(x_next, xk_next), ca.vertcat(y, u_fb, e_m)],
+        z, w = ca.vertcat(x, xk, xa), ca.vertcat(u_ff, r, v, d, n)
+        return ca.Function("loop_step", [z, w], [ca.vertcat(x_next, xk_next, xa_next),
+                                                 ca.vertcat(y, u_fb, e_m, applied)],
                            ["z", "w"], ["z_next", "out"])
 
     def trial_function(self, samples: int):
         """Compiled CasADi function ``(z0, W) -> (Z, OUT)`` over ``samples`` samples (cached).
 
         ``W`` is (nu + 3 ny + nu, N) with columns ``[u_ff; r; v; d; n]``; ``OUT`` is
-        (2 ny + nu, N) with columns ``[y; u_fb; e_measured]``.
+        (2 ny + 2 nu, N) with columns ``[y; u_fb; e_measured; u_applied]``; the state ``z`` is
+        ``[x_plant; x_controller; x_actuator]`` (see :meth:`initial_state`).
         """
         if samples not in self._trial_functions:
             self._trial_functions[samples] = self._step_function().mapaccum("loop_trial", samples)
@@ -164,7 +321,8 @@ class TwoDofLoop:
 
         Parameters
         ----------
-        u_ff : (N, nu) ndarray
+        u_ff : (N, learned_channels) ndarray
+            The learned signal: feed-forward input (nu) or set-point correction rho (ny).
         reference : (N, ny) ndarray
         output_disturbance, noise : (N, ny) ndarray, optional
         input_disturbance : (N, nu) ndarray, optional
@@ -175,22 +333,39 @@ class TwoDofLoop:
         """
         reference = _as_signal(reference, None, self.ny, "reference")
         samples = reference.shape[0]
-        u_ff = _as_signal(u_ff, samples, self.nu, "u_ff")
+        u_ff = _as_signal(u_ff, samples, self.learned_channels, "u_ff")
         v = _as_signal(output_disturbance, samples, self.ny, "output_disturbance")
         d = _as_signal(input_disturbance, samples, self.nu, "input_disturbance")
         n = _as_signal(noise, samples, self.ny, "noise")
-        nk = 0 if self.feedback is None else self.feedback.nx
-        z0 = np.concatenate([self.plant.x0, np.zeros(nk)])
-        columns = np.hstack([u_ff, reference, v, d, n]).T
+        z0 = self.initial_state()
+        setpoint = None
+        if self.structure == "prefilter":
+            setpoint = self.prefilter.apply(reference) + u_ff
+            columns = np.hstack([np.zeros((samples, self.nu)), setpoint, v, d, n]).T
+        else:
+            columns = np.hstack([u_ff, reference, v, d, n]).T
         _, out = self.trial_function(samples)(z0, columns)
         out = np.asarray(out).T
         ny, nu = self.ny, self.nu
-        y, u_fb, e_m = out[:, :ny], out[:, ny:ny + nu], out[:, ny + nu:]
+        y, u_fb, e_m = out[:, :ny], out[:, ny:ny + nu], out[:, ny + nu:2 * ny + nu]
+        applied = out[:, 2 * ny + nu:]
         if not np.all(np.isfinite(out)):
             from .errors import SolverFailure
 
             raise SolverFailure("the trial simulation produced non-finite values (unstable loop?)")
-        return TrialRecord(y=y, e=reference - y, e_measured=e_m, u_ff=u_ff.copy(), u_fb=u_fb)
+        if setpoint is not None:
+            # The step's error is the loop's s - y - n; the law sees the task error r - y - n.
+            e_m = reference - y - n
+        return TrialRecord(y=y, e=reference - y, e_measured=e_m, u_ff=u_ff.copy(), u_fb=u_fb,
+                           u_applied=None if self.actuator is None and setpoint is None else applied,
+                           setpoint=setpoint)
+
+    def initial_state(self) -> np.ndarray:
+        """(nz,) state of the loop at the start of every trial: plant x0, controller and
+        actuator at rest."""
+        nk = 0 if self.feedback is None else self.feedback.nx
+        na = 0 if self.actuator is None else self.nu
+        return np.concatenate([self.plant.x0, np.zeros(nk), np.zeros(na)])
 
 
 def _as_signal(signal, samples: int | None, channels: int, name: str) -> np.ndarray:

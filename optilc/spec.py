@@ -227,6 +227,85 @@ class StateSpaceModel(SpecModel):
 LtiModel = Annotated[Union[TransferFunctionModel, StateSpaceModel], Field(discriminator="kind")]
 
 
+def _text_or_number(value: Any) -> str:
+    """An expression given as text, or a number standing for a constant."""
+    if isinstance(value, str):
+        return value
+    return repr(_number(value))
+
+
+def _expressions(value: Any) -> dict[str, str]:
+    if not isinstance(value, dict) or not value:
+        raise PydanticCustomError("expressions", "expected a mapping of names to expressions (text), "
+                                  "e.g. {{x: \"v\", v: \"-k*x + u\"}}, got {value!r}", {"value": value})
+    return {str(key): _text_or_number(item) for key, item in value.items()}
+
+
+def _names_list(value: Any) -> tuple[str, ...]:
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, (list, tuple)) or not value or not all(isinstance(v, str) for v in value):
+        raise PydanticCustomError("names", "expected a list of names, e.g. [u], got {value!r}", {"value": value})
+    return tuple(value)
+
+
+Expressions = Annotated[dict[str, str], BeforeValidator(_expressions)]
+Names = Annotated[tuple[str, ...], BeforeValidator(_names_list)]
+
+
+class OdeModel(SpecModel):
+    """Non-linear plant x' = f(x, u), y = h(x, u) (or x(k+1) = f(x, u)) from text expressions."""
+
+    kind: Literal["ode"]
+    states: Expressions
+    inputs: Names
+    outputs: Expressions
+    parameters: Variables = {}
+    initial_state: Variables = {}
+    dt: Annotated[float, Field(gt=0), BeforeValidator(_number)] | None = None
+    domain: Domain | None = None
+    integrator: Literal["rk4", "cvodes"] = "rk4"
+    substeps: Annotated[int, Field(ge=1, le=1000), BeforeValidator(_integer)] = 4
+    tolerance: Annotated[float, Field(gt=0, lt=1), BeforeValidator(_number)] = 1e-10
+
+
+def _per_joint_numbers(value: Any) -> tuple[float, ...]:
+    return _number_list(value)
+
+
+PerJoint = Annotated[tuple[float, ...], BeforeValidator(_per_joint_numbers)]
+
+
+class StribeckSpec(SpecModel):
+    """Stribeck friction of one joint (L.2): N m, N m s/rad, rad/s."""
+
+    fbrk: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+    fc: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+    f: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+    vst: Annotated[float, Field(gt=0), BeforeValidator(_number)] = 0.1
+    vcoul: Annotated[float, Field(gt=0), BeforeValidator(_number)] = 0.01
+
+
+class ManipulatorModel(SpecModel):
+    """n-link planar arm with Stribeck joint friction (ILC-NOTES section 9); lists are per link."""
+
+    kind: Literal["planar_manipulator"]
+    masses: PerJoint
+    lengths: PerJoint
+    com: PerJoint | None = None
+    inertia: PerJoint | None = None
+    rotor_inertia: PerJoint | None = None
+    friction: tuple[StribeckSpec, ...] | None = None
+    gravity: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+    #: Repetitive disturbance torque per joint, N m: expressions of t (one per joint).
+    disturbance: Signals | None = None
+
+
+#: A plant: LTI or non-linear (controllers and plant-set vertices stay LTI).
+PlantModel = Annotated[Union[TransferFunctionModel, StateSpaceModel, OdeModel, ManipulatorModel],
+                       Field(discriminator="kind")]
+
+
 # ---------------------------------------------------------------------------------------------
 # Task, learning, verification
 # ---------------------------------------------------------------------------------------------
@@ -513,8 +592,57 @@ class ParameterisedSpec(SpecModel):
     regularisation: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
 
 
+class PdIlcSpec(SpecModel):
+    """PD-type ILC of a robot, u_l <- Q(u_l + beta L z) ([LSWT], ILC-NOTES section 9)."""
+
+    law: Literal["pd_ilc"]
+    beta: Annotated[float, Field(gt=0, le=1), BeforeValidator(_number)] = 1.0
+    q_filter: QFilterOptions | None = None
+
+
+def _gamma(value: Any):
+    return _bound_value(value)
+
+
+class AilcSpec(SpecModel):
+    """Proposed adaptive ILC of [LSWT]: known M, C; friction adapted with theta_hat' = Gamma Y' z."""
+
+    law: Literal["ailc"]
+    beta: Annotated[float, Field(gt=0, le=1), BeforeValidator(_number)] = 1.0
+    gamma: Annotated[Union[float, tuple[float, ...]], BeforeValidator(_gamma)] = 1.0
+    theta0: PerJoint | None = None
+    q_filter: QFilterOptions | None = None
+
+
+class AilcBaselineSpec(SpecModel):
+    """Baseline adaptive ILC of Choi and Lee (2000), [LSWT] appendix."""
+
+    law: Literal["ailc_baseline"]
+    beta: Annotated[float, Field(gt=0, le=1), BeforeValidator(_number)] = 1.0
+    gamma: Annotated[Union[float, tuple[float, ...]], BeforeValidator(_gamma)] = 1.0
+    theta0: PerJoint | None = None
+    q_filter: QFilterOptions | None = None
+
+
+#: Laws of the robot experiment (planar_manipulator plants only).
+ROBOT_LAWS = ("pd_ilc", "ailc", "ailc_baseline")
+
+
+class NewtonSpec(SpecModel):
+    """Newton / Gauss-Newton ILC with the exact model Jacobian (ILC-NOTES section 7)."""
+
+    law: Literal["newton"]
+    beta: Annotated[float, Field(gt=0, le=1), BeforeValidator(_number)] = 1.0
+    method: Literal["newton", "gauss_newton"] = "newton"
+    regularisation: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+    tolerance: Annotated[float, Field(gt=0, lt=1), BeforeValidator(_number)] = 1e-10
+    max_iterations: Annotated[int, Field(ge=1, le=100_000), BeforeValidator(_integer)] = 200
+    delay: Delay = None
+
+
 LearningSpec = Annotated[Union[PTypeSpec, PreviousFeedbackSpec, QFilterSpec, LiftedSpec, RobustEtaSpec,
-                               TargetSpec_, FirSpec, NormOptimalSpec, ConstrainedSpec, ParameterisedSpec],
+                               TargetSpec_, FirSpec, NormOptimalSpec, ConstrainedSpec, ParameterisedSpec,
+                               NewtonSpec, PdIlcSpec, AilcSpec, AilcBaselineSpec],
                          Field(discriminator="law")]
 
 
@@ -573,6 +701,59 @@ class NoiseSpec(SpecModel):
     seed: Annotated[int, Field(ge=0), BeforeValidator(_integer)] = 0
     #: Monte Carlo batch: this many further seeded runs, compared with the predicted covariance.
     runs: Annotated[int, Field(ge=0, le=1000), BeforeValidator(_integer)] = 0
+    #: Non-repetitive (trial-varying) disturbances, new every trial, drawn after the noise.
+    output_disturbance_std: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+    input_disturbance_std: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+    #: Colour of those disturbances: first-order (AR(1)) pole, 0 for white.
+    disturbance_pole: Annotated[float, Field(ge=0, lt=1), BeforeValidator(_number)] = 0.0
+
+
+def _nonzero_number(value: Any) -> float:
+    number = _number(value)
+    if number == 0:
+        raise PydanticCustomError("number", "expected a non-zero number")
+    return number
+
+
+def _delay_list(value: Any) -> tuple[int, ...]:
+    if not isinstance(value, (list, tuple)) or not value:
+        raise PydanticCustomError("delay_list", "expected a non-empty list of non-negative integers")
+    out = []
+    for item in value:
+        if isinstance(item, bool) or not isinstance(item, int) or item < 0:
+            raise PydanticCustomError("delay_list", "expected a non-empty list of non-negative integers")
+        if item in out:
+            raise PydanticCustomError("delay_list", "expected distinct delays")
+        out.append(item)
+    return tuple(out)
+
+
+def _gain_range(value: Any) -> tuple[float, float]:
+    values = _number_list(value)
+    if len(values) != 2 or not values[0] < values[1]:
+        raise PydanticCustomError("gain_range", "expected [low, high] with low < high")
+    return values
+
+
+class DelayStudySpec(SpecModel):
+    """Gain sweeps of the P-type law for several assumed delays (ILC-NOTES section 2)."""
+
+    delays: Annotated[tuple[int, ...], BeforeValidator(_delay_list)]
+    gains: Annotated[int, Field(ge=2, le=2001), BeforeValidator(_integer)] = 121
+    gain_range: Annotated[tuple[float, float], BeforeValidator(_gain_range)] | None = None
+    spacing: Literal["linear", "log"] = "linear"
+    eta: Annotated[float, BeforeValidator(_nonzero_number)] | None = None
+    trials: Annotated[int, Field(ge=0, le=100), BeforeValidator(_integer)] = 5
+
+
+class IdentificationSpec(SpecModel):
+    """Delay and Markov parameters estimated from one recorded, excited trial."""
+
+    noise_std: Annotated[float, Field(ge=0), BeforeValidator(_number)] | None = None
+    parameters: Annotated[int, Field(ge=1, le=500), BeforeValidator(_integer)] = 20
+    seed: Annotated[int, Field(ge=0), BeforeValidator(_integer)] = 0
+    excitation: Annotated[float, Field(gt=0), BeforeValidator(_number)] = 1.0
+    confidence: Annotated[float, Field(gt=0, lt=1), BeforeValidator(_number)] = 0.99
 
 
 class GeneralisationSpec(SpecModel):
@@ -591,12 +772,75 @@ class PublishedSpec(SpecModel):
     note: str = ""
 
 
+class ActuatorSpec(SpecModel):
+    """Saturation and rate limits of the plant input (one value for all inputs, or one each)."""
+
+    lower: BoundValue | None = None
+    upper: BoundValue | None = None
+    rate: BoundValue | None = None
+
+
+def _prefilter_gain(value: Any) -> float | str:
+    if isinstance(value, str):
+        if value.strip() == "auto":
+            return "auto"
+        raise PydanticCustomError("prefilter_gain", "expected 'auto' or a non-zero number, got {value}",
+                                  {"value": repr(value)})
+    number = _number(value)
+    if number == 0:
+        raise PydanticCustomError("prefilter_gain", "expected 'auto' or a non-zero number, got 0")
+    return number
+
+
+class PrefilterSpec(SpecModel):
+    """Set-point pre-filter Q(s) = Ke (alpha s + 1) / (beta s + 1) of the pre-filter structure."""
+
+    alpha: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+    beta: Annotated[float, Field(ge=0), BeforeValidator(_number)] = 0.0
+    gain: Annotated[Union[Literal["auto"], float], BeforeValidator(_prefilter_gain)] = "auto"
+    method: Literal["zoh", "foh", "tustin", "bilinear", "backward_diff", "euler"] = "zoh"
+
+
 class VerifySpec(SpecModel):
     trials: Annotated[int, Field(ge=0, le=100_000), BeforeValidator(_integer)] = 20
-    actual: LtiModel | None = None
+    actual: PlantModel | None = None
     noise: NoiseSpec = NoiseSpec()
     generalisation: GeneralisationSpec | None = None
     published: PublishedSpec | None = None
+    delay_study: DelayStudySpec | None = None
+    identification: IdentificationSpec | None = None
+
+
+class RobotTaskSpec(SpecModel):
+    """A robot motion: minimum-jerk moves between waypoints (rad) with dwell times (s)."""
+
+    dt: Annotated[float, Field(gt=0), BeforeValidator(_number)] = 0.001
+    waypoints: Matrix
+    move_times: Annotated[tuple[float, ...], BeforeValidator(_number_list)]
+    dwell_times: BoundValue = 0.0
+    #: Integration of the arm: RK4 steps per sample (checked by step halving).
+    substeps: Annotated[int, Field(ge=1, le=1000), BeforeValidator(_integer)] = 1
+    integrator: Literal["rk4"] = "rk4"
+
+
+def _task_kind(value: Any) -> str:
+    return "robot_task" if isinstance(value, dict) and "waypoints" in value else "signal_task"
+
+
+#: A task: reference signals over samples, or a robot motion (given by its waypoints).
+AnyTask = Annotated[Union[Annotated[TaskSpec, Tag("signal_task")], Annotated[RobotTaskSpec, Tag("robot_task")]],
+                    Discriminator(_task_kind)]
+
+
+class PdFeedbackSpec(SpecModel):
+    """Robot PD feedback u_f = L z, z = e' + a e (L in N m s/rad, a in 1/s)."""
+
+    kind: Literal["pd"]
+    L: Gain
+    a: Annotated[float, Field(gt=0), BeforeValidator(_number)]
+
+
+FeedbackModel = Annotated[Union[TransferFunctionModel, StateSpaceModel, PdFeedbackSpec], Field(discriminator="kind")]
 
 
 class DesignSpec(SpecModel):
@@ -604,12 +848,16 @@ class DesignSpec(SpecModel):
 
     name: Annotated[str, Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")]
     description: str = ""
-    plant: LtiModel
-    feedback: LtiModel | None = None
-    # "prefilter" is accepted by the schema so that the loop can say it is not implemented yet.
+    plant: PlantModel
+    feedback: FeedbackModel | None = None
+    actuator: ActuatorSpec | None = None
     structure: Literal["feedforward", "prefilter"] = "feedforward"
-    task: TaskSpec
+    #: Only with structure prefilter (default there: a pure gain Ke = 1 / (1 - e_p)).
+    prefilter: PrefilterSpec | None = None
+    task: AnyTask
     learning: LearningSpec
+    #: Comparison mode: further learning sections run on the same plant and task.
+    compare: tuple[LearningSpec, ...] | None = None
     uncertainty: UncertaintySpec | None = None
     verify: VerifySpec = VerifySpec()
 
@@ -630,15 +878,16 @@ class DesignSpec(SpecModel):
 
 _PROVENANCE = {"source_path", "sha256"}
 #: Custom error kinds whose message already shows the offending value.
-_SELF_CONTAINED = {"expression", "variables", "intervals", "lifted", "target"}
+_SELF_CONTAINED = {"expression", "variables", "intervals", "lifted", "target", "prefilter_gain", "expressions", "names"}
 
 
 def _tag_models() -> dict[str, type[SpecModel]]:
     """Discriminator value -> section model (``transfer_function`` -> TransferFunctionModel)."""
     tags = {}
-    for model in (TransferFunctionModel, StateSpaceModel, PTypeSpec, PreviousFeedbackSpec, QFilterSpec,
+    for model in (TransferFunctionModel, StateSpaceModel, OdeModel, PTypeSpec, PreviousFeedbackSpec, QFilterSpec,
                   LiftedSpec, ParameterisedSpec, RobustEtaSpec, TargetSpec_, FirSpec, NormOptimalSpec,
-                  ConstrainedSpec, VertexSet, IntervalSet, MultiplicativeSet):
+                  ConstrainedSpec, NewtonSpec, VertexSet, IntervalSet, MultiplicativeSet, ManipulatorModel, PdFeedbackSpec,
+                  PdIlcSpec, AilcSpec, AilcBaselineSpec):
         key = "kind" if "kind" in model.model_fields else "law"
         (value,) = model.model_fields[key].annotation.__args__
         tags[value] = model
@@ -648,25 +897,29 @@ def _tag_models() -> dict[str, type[SpecModel]]:
 #: Discriminator values and the sections they select; pydantic puts the tag into error
 #: locations right after the key holding the union.
 _TAG_MODELS = _tag_models()
+_TAG_MODELS.update({"signal_task": TaskSpec, "robot_task": RobotTaskSpec})
 _REGRESSOR_TAGS = {model.model_fields["kind"].annotation.__args__[0]: model
                    for model in _Regressor.__subclasses__()}
 _TAGS = set(_TAG_MODELS) | set(_REGRESSOR_TAGS) | {"signal", "signal_list", "number", "expression", "csv"}
 #: Keys holding a discriminated union, with the discriminator key and its valid values.
 _UNION_KEYS = {
-    "plant": ("kind", ["transfer_function", "state_space"]),
-    "feedback": ("kind", ["transfer_function", "state_space"]),
-    "actual": ("kind", ["transfer_function", "state_space"]),
+    "plant": ("kind", ["transfer_function", "state_space", "ode", "planar_manipulator"]),
+    "feedback": ("kind", ["transfer_function", "state_space", "pd"]),
+    "actual": ("kind", ["transfer_function", "state_space", "ode"]),
     "learning": ("law", ["p_type", "previous_feedback", "q_filter", "lifted", "robust_eta", "target", "fir",
-                         "norm_optimal", "constrained", "parameterised"]),
+                         "norm_optimal", "constrained", "parameterised", "newton", "pd_ilc", "ailc",
+                         "ailc_baseline"]),
     "target": ("law", ["p_type", "previous_feedback", "q_filter", "lifted"]),
     "uncertainty": ("kind", ["vertices", "interval", "multiplicative"]),
 }
 _SIGNAL_KEYS = {"reference", "output", "input"}
 #: Keys whose value is one nested section model.
-_SECTION_MODELS = {"task": TaskSpec, "disturbance": DisturbanceSpec, "verify": VerifySpec,
+_SECTION_MODELS = {"task": TaskSpec, "friction": StribeckSpec, "disturbance": DisturbanceSpec, "verify": VerifySpec,
                    "noise": NoiseSpec, "q_filter": QFilterOptions, "bounds": BoundsSpec, "theta": RangeSpec,
                    "u": RangeSpec, "generalisation": GeneralisationSpec, "published": PublishedSpec,
-                   "design": TargetDesignSpec, "u_ff": InputRange, "total": InputRange}
+                   "design": TargetDesignSpec, "u_ff": InputRange, "total": InputRange,
+                   "delay_study": DelayStudySpec, "identification": IdentificationSpec,
+                   "actuator": ActuatorSpec, "prefilter": PrefilterSpec}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -776,6 +1029,8 @@ def _is_tag(loc: tuple, index: int) -> bool:
         return True
     if item in _REGRESSOR_TAGS and isinstance(previous, int):
         return True
+    if previous == "task" and item in ("signal_task", "robot_task"):
+        return True
     # Members of plain unions (a signal's float | Expression | CsvSignal) and pydantic's helpers.
     return item.startswith(("function-", "is-instance[")) or item in ("float", "CsvSignal") or "[" in item
 
@@ -808,6 +1063,8 @@ def _format_one(item: dict) -> str:
         return f"{path}: required key is missing"
     if kind in ("union_tag_not_found", "union_tag_invalid"):
         key, valid = _UNION_KEYS.get(loc[-1], ("kind", sorted(_REGRESSOR_TAGS) if isinstance(loc[-1], int) else []))
+        if len(loc) >= 2 and loc[-2] == "compare":  # compare: a list of learning sections
+            key, valid = _UNION_KEYS["learning"]
         got = ctx.get("tag")
         close = difflib.get_close_matches(str(got), valid, n=1) if got is not None else []
         hint = f"; did you mean {close[0]!r}?" if close else ""
@@ -851,8 +1108,19 @@ def _shown(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
+def _check_distinct_laws(laws) -> None:
+    """Comparison schemes are keyed by law name: each law may appear once."""
+    names = [law.law for _, law in laws]
+    for index, name in enumerate(names[1:]):
+        if name in names[:index + 1]:
+            raise SpecError(f"expected each law once in learning and compare, got {name!r} twice",
+                            path=f"compare[{index}].law")
+
+
 def _check_semantics(spec: DesignSpec) -> None:
     """Checks across keys that the schema cannot express (each names its key path)."""
+    if _check_robot(spec):
+        return
     if spec.plant.dt is None:
         raise SpecError("expected the sample time of the loop in seconds (e.g. dt: 1.5), got none",
                         path="plant.dt")
@@ -863,6 +1131,11 @@ def _check_semantics(spec: DesignSpec) -> None:
     if actual is not None and actual.dt is not None and abs(actual.dt - spec.dt) > 1e-12:
         raise SpecError(f"expected the plant's sample time {spec.dt:g} s or none, got {actual.dt:g}",
                         path="verify.actual.dt")
+    if spec.plant.kind == "ode" and spec.uncertainty is not None:
+        raise SpecError("plant sets (uncertainty) are sets of LTI plants around an LTI design model; the plant is "
+                        "kind ode: verify on a mismatched non-linear plant with verify.actual instead",
+                        path="uncertainty")
+    _check_prefilter(spec)
     if spec.verify.generalisation is not None and spec.learning.law != "parameterised":
         raise SpecError("a generalisation study applies learned parameters to other tasks: it needs "
                         f"learning.law: parameterised, got {spec.learning.law!r}", path="verify.generalisation")
@@ -887,3 +1160,114 @@ def _check_semantics(spec: DesignSpec) -> None:
     if delay is not None and delay >= spec.task.samples:
         raise SpecError(f"expected a delay shorter than task.samples = {spec.task.samples}, got {delay}",
                         path="learning.delay")
+    _check_verify_studies(spec)
+
+
+def _check_verify_studies(spec: DesignSpec) -> None:
+    """verify.delay_study / verify.identification against the task (issue 4, items 4-5)."""
+    studies = spec.verify.delay_study
+    if studies is not None:
+        for index, assumed in enumerate(studies.delays):
+            if assumed >= spec.task.samples:
+                raise SpecError(f"expected a delay shorter than task.samples = {spec.task.samples}, got {assumed}",
+                                path=f"verify.delay_study.delays[{index}]")
+        law = spec.learning
+        if studies.eta is None and not (law.law == "p_type" and isinstance(law.eta, float)):
+            raise SpecError(f"expected a gain for the simulated trials: the law ({law.law}) has no scalar eta to "
+                            "take", path="verify.delay_study.eta")
+        if studies.spacing == "log" and studies.gain_range is not None and studies.gain_range[0] <= 0:
+            raise SpecError(f"a log-spaced sweep needs 0 < low, got {studies.gain_range[0]:g}",
+                            path="verify.delay_study.gain_range")
+    identification = spec.verify.identification
+    if identification is not None and identification.parameters >= spec.task.samples:
+        raise SpecError(f"expected fewer Markov parameters than task.samples = {spec.task.samples}, got "
+                        f"{identification.parameters}", path="verify.identification.parameters")
+
+
+def _check_prefilter(spec: DesignSpec) -> None:
+    """The pre-filter structure's cross-key rules (ILC-NOTES section 6)."""
+    if spec.structure != "prefilter":
+        if spec.prefilter is not None:
+            raise SpecError("a prefilter section is used only in the pre-filter structure: expected structure: "
+                            f"prefilter, got {spec.structure!r}", path="prefilter")
+        return
+    if spec.feedback is None:
+        raise SpecError("the pre-filter structure learns the set-point of a feedback loop: it needs a feedback "
+                        "controller K (the plant input is K applied to the loop error), got none", path="feedback")
+    q = spec.prefilter
+    if q is not None and q.alpha > 0 and q.beta == 0:
+        raise SpecError(f"Q(s) = Ke (alpha s + 1) / (beta s + 1) with alpha = {q.alpha:g} and beta = 0 is improper "
+                        "(a pure derivative); expected beta > 0", path="prefilter.beta")
+    law = spec.learning.law
+    target = getattr(spec.learning, "target", None)
+    if law in ("previous_feedback", "constrained") or getattr(target, "law", None) == "previous_feedback":
+        raise SpecError(f"the {law} law acts on the plant input (it uses u_fb or bounds u_ff + u_fb), but in the "
+                        "pre-filter structure the learned signal is the set-point correction rho: use p_type, "
+                        "q_filter, lifted, fir, norm_optimal or a synthesised gain", path="learning.law")
+
+
+def _check_robot(spec: DesignSpec) -> bool:
+    """Robot specs (planar_manipulator): robot task, PD feedback and robot laws only.
+
+    Returns True for a robot spec (checked here), False for the others, which must not use
+    the robot sections.
+    """
+    robot = spec.plant.kind == "planar_manipulator"
+    laws = [("learning.law", spec.learning)] + [(f"compare[{i}].law", item) for i, item in enumerate(spec.compare or ())]
+    if not robot:
+        for path, law in laws:
+            if law.law in ROBOT_LAWS:
+                raise SpecError(f"the robot law {law.law!r} needs plant.kind: planar_manipulator, got "
+                                f"{spec.plant.kind!r}", path=path)
+        if spec.task.__class__ is RobotTaskSpec:
+            raise SpecError("a robot motion (waypoints) needs plant.kind: planar_manipulator, got "
+                            f"{spec.plant.kind!r}", path="task.waypoints")
+        if spec.feedback is not None and spec.feedback.kind == "pd":
+            raise SpecError(f"the robot PD feedback (kind pd) needs plant.kind: planar_manipulator, got "
+                            f"{spec.plant.kind!r}", path="feedback.kind")
+        if spec.learning.law == "newton":
+            raise SpecError("newton learning has no lifted linear certificate for the report's certificate "
+                            "section (not implemented yet for a primary law): give a linear law as "
+                            "learning (e.g. p_type) and newton in compare:, where it gets its local "
+                            "Jacobian certificate", path="learning.law")
+        _check_distinct_laws(laws)
+        return False
+    for path, law in laws:
+        if law.law not in ROBOT_LAWS:
+            raise SpecError(f"a planar_manipulator plant needs a robot law ({', '.join(ROBOT_LAWS)}), "
+                            f"got {law.law!r}", path=path)
+    _check_distinct_laws(laws)
+    if spec.task.__class__ is not RobotTaskSpec:
+        raise SpecError("a planar_manipulator plant needs a robot motion: expected task.waypoints, "
+                        "task.move_times (and dwell_times, dt)", path="task.waypoints")
+    if spec.feedback is None or spec.feedback.kind != "pd":
+        found = "none" if spec.feedback is None else repr(spec.feedback.kind)
+        raise SpecError(f"a planar_manipulator plant needs PD feedback: expected {{kind: pd, L: ..., a: ...}}, "
+                        f"got {found}", path="feedback" if spec.feedback is None else "feedback.kind")
+    n = len(spec.plant.masses)
+    for key in ("lengths", "com", "inertia", "rotor_inertia", "friction"):
+        values = getattr(spec.plant, key)
+        if values is not None and len(values) != n:
+            raise SpecError(f"expected {n} entries, one per link (plant.masses has {n}), got {len(values)}",
+                            path=f"plant.{key}")
+    for index, item in enumerate(spec.plant.friction or ()):
+        if item.fbrk < item.fc:
+            raise SpecError(f"expected a breakaway torque fbrk >= fc = {item.fc:g} N m, got {item.fbrk:g}",
+                            path=f"plant.friction[{index}].fbrk")
+    widths = {len(row) for row in spec.task.waypoints}
+    if widths != {n}:
+        raise SpecError(f"expected waypoints of {n} joint angles each (rad), got rows of {sorted(widths)}",
+                        path="task.waypoints")
+    for path, law in laws:
+        theta0 = getattr(law, "theta0", None)
+        if theta0 is not None and len(theta0) != 3 * n:
+            raise SpecError(f"expected {3 * n} initial estimates (3 per joint), got {len(theta0)}",
+                            path=path.replace(".law", ".theta0"))
+        gamma = getattr(law, "gamma", None)
+        if isinstance(gamma, tuple) and len(gamma) not in (1, 3, 3 * n):
+            raise SpecError(f"expected 1, 3 or {3 * n} adaptation gains, got {len(gamma)}",
+                            path=path.replace(".law", ".gamma"))
+    if spec.verify.actual is not None or spec.uncertainty is not None:
+        raise SpecError("verify.actual and uncertainty are not implemented for planar_manipulator plants; "
+                        "edit the plant section instead", path="verify.actual" if spec.verify.actual else "uncertainty")
+    return True

@@ -1,5 +1,9 @@
 """Studies run after a design: the learned feed-forward applied to other tasks, without learning.
 
+Also re-exported here: the assumed-delay study (:mod:`optilc.delay_study`), the Monte Carlo
+batch under non-repetitive noise and disturbances (:mod:`optilc.monte_carlo`) and the delay /
+Markov estimate from one excited trial (:mod:`optilc.trial_identification`).
+
 :func:`generalisation` takes the parameters theta a parameterised law learned and applies
 ``u_ff = Psi' theta`` to the same spec with the reference scaled by a factor, or with other
 task-variable values (plant and scheduled regressors rebuilt for them), and simulates one trial.
@@ -15,8 +19,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import design as design_module
+from .delay_study import DelayStudy, delay_study, delay_study_of_design
+from .monte_carlo import MonteCarloStudy, monte_carlo_study
+from .trial_identification import IdentificationStudy, identification_study
 
-__all__ = ["GeneralisationResult", "NoiseStudy", "generalisation", "noise_study"]
+__all__ = ["DelayStudy", "GeneralisationResult", "IdentificationStudy", "MonteCarloStudy", "NoiseStudy",
+           "delay_study", "delay_study_of_design", "generalisation", "identification_study", "monte_carlo_study",
+           "noise_study"]
 
 
 @dataclass(frozen=True)
@@ -116,46 +125,14 @@ def noise_study(built, *, runs: int) -> NoiseStudy:
 
     The measured error obeys ``e_k = e_0 - H u_k + w_k`` with ``w_k = -S n_k`` for measurement
     noise ``n_k`` (std ``verify.noise.output_std``, new every trial), which is ILC-NOTES
-    section 5's model with ``W = std^2 S_w S_w'``.
+    section 5's model with ``W = std^2 S_w S_w'``. This is the measured-error part of
+    :func:`optilc.monte_carlo.monte_carlo_study` (which also covers trial-varying disturbances,
+    the true error and per-sample variance profiles), with the same seeds and numbers.
     """
-    import control
+    from .monte_carlo import monte_carlo_study
 
-    from . import ilc, lifted as lifted_module
-    from .analysis import expand_gain
-    from .ilc import Disturbances, LearningProblem
-    from .noise import noise_covariance
-
-    problem = LearningProblem(loop=built.loop, samples=built.t.size)
-    linear = built.law.linear_model(problem)
-    H, d, n = linear.lifted.H, linear.lifted.delay, linear.lifted.samples
-    loop = built.loop
-    if loop.feedback is None:
-        sensitivity_rows = np.eye(built.t.size * loop.ny)[d * loop.ny:(d + n) * loop.ny]
-    else:
-        sensitivity = control.feedback(control.ss([], [], [], np.eye(loop.ny), loop.dt),
-                                       loop.plant.system * loop.feedback.system)
-        full = lifted_module.lift(sensitivity, built.t.size, delay=0).H
-        sensitivity_rows = full[d * loop.ny:(d + n) * loop.ny]
-    std = built.disturbances.noise_std
-    W = std ** 2 * sensitivity_rows @ sensitivity_rows.T
-    A = expand_gain(linear.A, rows=H.shape[1], cols=H.shape[0], block=(loop.nu, loop.ny))
-    prediction = noise_covariance(H, A, W, Q=linear.Q)
-    base = built.disturbances
-
-    def window_rms(history) -> np.ndarray:
-        measured = history.stack("e_measured")[:, d:d + n]
-        return np.sqrt(np.mean(measured.reshape(measured.shape[0], -1) ** 2, axis=1))
-
-    rms = []
-    for run_index in range(1, runs + 1):
-        noisy = Disturbances(output=base.output, input=base.input, noise_std=std, seed=base.seed + run_index)
-        rms.append(window_rms(ilc.run(built.loop, built.law, reference=built.reference, trials=built.trials,
-                                      disturbances=noisy)))
-    rms = np.asarray(rms)
-    quiet = Disturbances(output=base.output, input=base.input)
-    clean = window_rms(ilc.run(built.loop, built.law, reference=built.reference, trials=built.trials,
-                               disturbances=quiet))
-    return NoiseStudy(runs=runs, measured_rms_mean=rms.mean(axis=0), measured_rms_low=np.quantile(rms, 0.05, axis=0),
-                      measured_rms_high=np.quantile(rms, 0.95, axis=0),
-                      predicted_rms=float(np.sqrt(np.trace(prediction.sigma_e) / H.shape[0])),
-                      noise_free_rms=clean, amplification=float(prediction.amplification))
+    study = monte_carlo_study(built, runs=runs)
+    return NoiseStudy(runs=study.runs, measured_rms_mean=study.measured_rms_mean,
+                      measured_rms_low=study.measured_rms_low, measured_rms_high=study.measured_rms_high,
+                      predicted_rms=study.predicted_rms, noise_free_rms=study.noise_free_rms,
+                      amplification=study.amplification)

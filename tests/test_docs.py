@@ -91,6 +91,10 @@ def _spec_text(block: dict) -> str:
 
 def _check(text: str, directory: Path):
     loaded = spec.loads(text, source_path=str(directory / "spec.yaml"))
+    if loaded.plant.kind == "planar_manipulator":  # robot specs have their own pipeline
+        from optilc import robot
+
+        return robot.build(loaded)
     return design.build(loaded)
 
 
@@ -117,7 +121,10 @@ def test_yaml_block(block, spec_dir):
             f"docs/spec.md line {block['line']}: {str(raised.value)!r} does not match {markers['error']!r}")
     else:
         built = _check(text, spec_dir)
-        assert built.reference.shape[0] == built.spec.task.samples
+        if hasattr(built, "trajectory"):
+            assert built.trajectory.q.shape == (built.trajectory.samples, built.plant.n)
+        else:
+            assert built.reference.shape[0] == built.spec.task.samples
 
 
 CLI_RUNS = [(BLOCKS[i - 1], block) for i, block in enumerate(BLOCKS)

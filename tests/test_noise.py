@@ -182,3 +182,193 @@ def test_long_window_is_refused(lifted, monkeypatch):
     monkeypatch.setattr(optilc.analysis, "DENSE_LIMIT", 20)
     with pytest.raises(SpecError, match="task.samples: the noise covariance uses dense lifted matrices, limited to 20"):
         noise_covariance(lifted, ETA, 1.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Non-repetitive disturbances and the Monte Carlo study (optilc.monte_carlo, issue 4 item 5)
+# ---------------------------------------------------------------------------------------------
+
+from tests.conftest import DESIGNS  # noqa: E402
+
+
+@pytest.mark.parametrize("pole", [0.0, 0.7])
+def test_coloured_noise_has_the_ar1_covariance(pole):
+    # Seeded Monte Carlo (default_rng(5)): 40000 draws of 6 samples; the sample covariance of
+    # Gaussian data has entry standard errors std^2 sqrt((1 + rho_ij^2) / R) <= 0.09 / 141; we
+    # allow 5 of them (atol 3.2e-3) against std^2 pole^|i-j| (closed form of the AR(1) process).
+    from optilc.noise import ar1_covariance, coloured_noise
+
+    rng = np.random.default_rng(5)
+    std, runs = 0.3, 40000
+    draws = np.stack([coloured_noise(rng, 6, 1, std=std, pole=pole)[:, 0] for _ in range(runs)])
+    expected = ar1_covariance(6, std=std, pole=pole)
+    np.testing.assert_allclose(expected[0], std ** 2 * pole ** np.arange(6), rtol=1e-14)
+    np.testing.assert_allclose(draws.T @ draws / runs, expected, atol=5 * std ** 2 * np.sqrt(2 / runs))
+    with pytest.raises(SpecError, match=r"expected a pole in \[0, 1\), got 1"):
+        coloured_noise(rng, 3, 1, std=1.0, pole=1)
+
+
+def test_trial_draws_keep_the_measurement_noise_of_earlier_versions(example_loop, example_signals):
+    # The noise is drawn first, then the trial-varying disturbances: the measurement noise of a
+    # seed is what default_rng(seed).standard_normal gives, as before the disturbances existed.
+    from optilc import Disturbances, PType, run
+
+    _, reference, _ = example_signals
+    noisy = Disturbances(noise_std=0.05, seed=3, output_varying_std=0.1, varying_pole=0.5)
+    history = run(example_loop, PType(eta=9.2), reference=reference, trials=0, disturbances=noisy)
+    expected = 0.05 * np.random.default_rng(3).standard_normal((60, 1))
+    trial = history.trials[0]
+    np.testing.assert_allclose(trial.e - trial.e_measured, expected, rtol=1e-12, atol=1e-15)
+    quiet = run(example_loop, PType(eta=9.2), reference=reference, trials=0, disturbances=Disturbances())
+    assert np.linalg.norm(trial.e - quiet.trials[0].e) > 0.1  # the output disturbance is there
+
+
+def test_prediction_transient_starts_from_the_trial_noise():
+    # Before any learning (K = 0) the covariance is W itself; after one trial it is
+    # H B W B' H' + W (ILC-NOTES section 5 with Sigma_u(1) = B W B'; B = eta I here).
+    from optilc.monte_carlo import predict_noise
+
+    built = build_design("monte_carlo_disturbance.yaml")
+    zero = predict_noise(built, trials=0)
+    np.testing.assert_allclose(zero.sigma_measured_trial, zero.W_measured, rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(zero.sigma_true_trial, zero.W_true, rtol=1e-12, atol=1e-18)
+    one = predict_noise(built, trials=1)
+    H = LearningProblem(loop=built.loop, samples=N).lifted(1).H
+    np.testing.assert_allclose(one.sigma_measured_trial, ETA ** 2 * H @ one.W_measured @ H.T + one.W_measured,
+                               rtol=1e-10, atol=1e-16)
+
+
+def build_design(name, **noise):
+    import yaml
+
+    from optilc import spec
+    from optilc.design import build
+
+    data = yaml.safe_load((DESIGNS / name).read_text())
+    data["verify"]["noise"].update(noise)
+    return build(spec.loads(yaml.safe_dump(data)))
+
+
+def test_monte_carlo_variance_profile_matches_the_prediction_with_disturbances():
+    # designs/monte_carlo_disturbance.yaml: measurement noise 0.02, output disturbance 0.05 and
+    # input disturbance 0.02 (AR(1), pole 0.8), Example 5.1 loop, eta = 9.2, 25 trials.
+    # Seeded Monte Carlo, 400 runs: the window mean of the per-sample variance (about the
+    # noise-free run, the exact mean) estimates trace(Sigma)/n with standard error
+    # sqrt(2 trace(Sigma^2) / R) / n (Gaussian). Tolerance: 4 standard errors.
+    from scipy.linalg import solve_discrete_lyapunov
+
+    from optilc.monte_carlo import monte_carlo_study
+    from optilc.noise import ar1_covariance
+
+    built = build_design("monte_carlo_disturbance.yaml")
+    runs = 400
+    study = monte_carlo_study(built, runs=runs)
+    p = study.prediction
+    n = p.sigma_measured.shape[0]
+
+    def standard_error(sigma):
+        return np.sqrt(2 * np.trace(sigma @ sigma) / runs) / n
+
+    se_m, se_t = standard_error(p.sigma_measured_trial), standard_error(p.sigma_true_trial)
+    assert abs(np.mean(study.measured_variance) - np.mean(study.predicted_variance)) < 4 * se_m
+    assert abs(np.mean(study.true_variance) - np.mean(study.predicted_true_variance)) < 4 * se_t
+    # The test tells the true error from the measured one (they differ by the sensor noise n)...
+    assert abs(np.mean(study.predicted_variance) - np.mean(study.predicted_true_variance)) > 10 * se_t
+    # ... and the sensitivity-filtered output disturbance from the plausible slip of taking it
+    # unfiltered (W = V on the window) with everything else the same.
+    V = 0.05 ** 2 * ar1_covariance(N, pole=0.8, std=1.0)[1:, 1:]
+    filtered = _filtered_output_part(built)
+    assert np.trace(filtered) == pytest.approx(p.sources["output disturbance"], rel=1e-9)
+    slip_W = p.W_measured - filtered + V
+    H = LearningProblem(loop=built.loop, samples=N).lifted(1).H
+    M = np.eye(N - 1) - ETA * H
+    slip = H @ solve_discrete_lyapunov(M, ETA ** 2 * slip_W) @ H.T + slip_W
+    assert abs(np.mean(np.diag(slip)) - np.mean(study.measured_variance)) > 8 * se_m
+    # Per-sample: about 90 % of the samples fall in the 90 % chi-square band (correlated samples:
+    # a loose check), and the RMS part of the study is consistent with the profile.
+    assert 0.75 < study.band_coverage <= 1.0
+    assert study.measured_rms_mean[-1] == pytest.approx(study.predicted_rms, rel=0.1)
+    assert study.noise_free_rms[-1] < 0.05 * study.predicted_rms
+
+
+def _filtered_output_part(built):
+    """S_w V S_w' of the output disturbance, recomputed from python-control's sensitivity."""
+    import control
+
+    from optilc.noise import ar1_covariance
+
+    loop = built.loop
+    S = control.feedback(control.ss([], [], [], [[1.0]], loop.dt), loop.plant.system * loop.feedback.system)
+    markov = np.array([S.D[0, 0]] + [(S.C @ np.linalg.matrix_power(S.A, k - 1) @ S.B)[0, 0] for k in range(1, N)])
+    S_full = np.array([[markov[i - j] if i >= j else 0.0 for j in range(N)] for i in range(N)])
+    S_w = S_full[1:]
+    return S_w @ (0.05 ** 2 * ar1_covariance(N, std=1.0, pole=0.8)) @ S_w.T
+
+
+def test_measurement_noise_only_keeps_the_noise_study_numbers():
+    # Backward compatibility of verify.noise with output_std alone (designs/noise_study.yaml):
+    # the prediction is W = std^2 S_w S_w' (S recomputed here from python-control's state-space
+    # matrices, independent of optilc.lift), run r uses the seed seed + r, and the measured RMS
+    # is that of e_measured over the window. docs/spec.md quotes 0.0631 / 0.0650 for 40 runs.
+    import control
+
+    from optilc import Disturbances, PType, run, spec
+    from optilc.design import build
+    from optilc.monte_carlo import monte_carlo_study
+    from optilc.studies import noise_study
+
+    built = build(spec.load(DESIGNS / "noise_study.yaml"))
+    loop = built.loop
+    S = control.feedback(control.ss([], [], [], [[1.0]], loop.dt), loop.plant.system * loop.feedback.system)
+    markov = np.array([S.D[0, 0]] + [(S.C @ np.linalg.matrix_power(S.A, k - 1) @ S.B)[0, 0] for k in range(1, N)])
+    S_w = np.array([[markov[i - j] if i >= j else 0.0 for j in range(N)] for i in range(1, N)])
+    H = LearningProblem(loop=loop, samples=N).lifted(1).H
+    expected = noise_covariance(H, ETA, 0.05 ** 2 * S_w @ S_w.T)
+    runs = 4
+    study = monte_carlo_study(built, runs=runs)
+    assert study.predicted_rms == pytest.approx(np.sqrt(np.mean(np.diag(expected.sigma_e))), rel=1e-10)
+    rms = [np.sqrt(np.mean(run(loop, PType(eta=ETA), reference=built.reference, trials=built.trials,
+                               disturbances=Disturbances(output=built.disturbances.output, noise_std=0.05,
+                                                         seed=3 + r)).stack("e_measured")[:, 1:, 0] ** 2, axis=1))
+           for r in range(1, runs + 1)]
+    np.testing.assert_allclose(study.measured_rms_mean, np.mean(rms, axis=0), rtol=1e-12)
+    old = noise_study(built, runs=runs)
+    assert old.predicted_rms == study.predicted_rms and np.array_equal(old.measured_rms_mean, study.measured_rms_mean)
+    assert study.prediction.sources["output disturbance"] == 0 == study.prediction.sources["input disturbance"]
+
+
+@pytest.mark.parametrize("noise, message", [
+    ({"disturbance_pole": 1.0}, r"^verify\.noise\.disturbance_pole: expected a number < 1(\.0)?, got 1\.0"),
+    ({"output_disturbance_std": -0.1}, r"^verify\.noise\.output_disturbance_std: expected a number >= 0"),
+    ({"input_disturbance_std": "big"}, r"^verify\.noise\.input_disturbance_std: expected a number"),
+])
+def test_bad_disturbance_keys_name_the_path(noise, message):
+    with pytest.raises(SpecError, match=message):
+        build_design("monte_carlo_disturbance.yaml", **noise)
+
+
+def test_prediction_holds_in_the_prefilter_structure():
+    # designs/prefilter_unstable.yaml (learning rho through T on an unstable plant) with sensor
+    # noise 0.01 and a coloured output disturbance 0.02 (pole 0.5): in the pre-filter loop both
+    # still reach the measured error through S, with H = T. Seeded Monte Carlo, 300 runs of 15
+    # trials; tolerance 4 standard errors sqrt(2 trace(Sigma^2) / R) / n as above.
+    from optilc.monte_carlo import monte_carlo_study
+
+    import yaml
+
+    from optilc import spec
+    from optilc.design import build
+
+    data = yaml.safe_load((DESIGNS / "prefilter_unstable.yaml").read_text())
+    data["verify"] = {"trials": 15, "noise": {"output_std": 0.01, "seed": 2, "output_disturbance_std": 0.02,
+                                              "disturbance_pole": 0.5}}
+    built = build(spec.loads(yaml.safe_dump(data)))
+    assert built.loop.structure == "prefilter"
+    runs = 300
+    study = monte_carlo_study(built, runs=runs)
+    p = study.prediction
+    n = p.sigma_measured.shape[0]
+    for measured, sigma in ((study.measured_variance, p.sigma_measured_trial),
+                            (study.true_variance, p.sigma_true_trial)):
+        standard_error = np.sqrt(2 * np.trace(sigma @ sigma) / runs) / n
+        assert abs(np.mean(measured) - np.mean(np.diag(sigma))) < 4 * standard_error

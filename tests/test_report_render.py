@@ -243,3 +243,46 @@ def test_missing_key_raises(remove: tuple, match: str) -> None:
 def test_untrusted_svg_is_rejected(markup: str) -> None:
     with pytest.raises(ValueError, match="figure svg"):
         trusted_svg(markup)
+
+
+# --------------------------------------------------------------------------------------------
+# figures of the delay, identification and Monte Carlo studies (issue 4, items 4-5)
+# --------------------------------------------------------------------------------------------
+def _study_figure_calls() -> dict[str, object]:
+    gains = np.geomspace(0.1, 100.0, 31)
+    rho = {"d = 1": np.abs(1 - gains / 18.7), "d = 0": 1 + 0 * gains}
+    sigma = {"d = 1": 1 + gains / 50, "d = 0": 1 + gains}
+    k = np.arange(8)
+    h = 0.5 ** k
+    return {
+        "delay_sweep": lambda: figures.delay_sweep_figure(
+            gains, rho, sigma, ranges={"d = 1": ((0.0, 37.4), None), "d = 0": (None, None)},
+            marks={"simulated eta": 9.2}, log_gains=True),
+        "variance_profile": lambda: figures.variance_profile_figure(
+            0.1 * np.arange(50), {"Monte Carlo": 1e-3 * (1 + 0.1 * np.sin(np.arange(50)))}, 1e-3 * np.ones(50),
+            band=(0.8e-3 * np.ones(50), 1.2e-3 * np.ones(50)), stationary=1.05e-3 * np.ones(50)),
+        "markov_estimate": lambda: figures.markov_estimate_figure(h, h + 0.01, h - 0.02, h + 0.04,
+                                                                  threshold=0.03 * np.ones(8)),
+    }
+
+
+@pytest.mark.parametrize("name", ["delay_sweep", "variance_profile", "markov_estimate"])
+def test_study_figure_is_inline_deterministic_svg(name: str) -> None:
+    call = _study_figure_calls()[name]
+    first = call()
+    assert first == call()
+    root = _assert_inline_svg(first)
+    if name == "delay_sweep":
+        text = _text(root)
+        assert "d = 1" in text and "simulated eta = 9.2" in text
+
+
+def test_delay_sweep_shape_mismatch_is_reported() -> None:
+    gains = np.linspace(0, 1, 5)
+    with pytest.raises(DimensionError, match=r"curves\['d = 1'\]: expected shape \(5,\) to match gains, got \(4,\)"):
+        figures.delay_sweep_figure(gains, {"d = 1": np.ones(4)}, {"d = 1": np.ones(5)})
+
+
+def test_variance_profile_shape_mismatch_is_reported() -> None:
+    with pytest.raises(DimensionError, match=r"predicted: expected shape \(5,\) to match times, got \(4,\)"):
+        figures.variance_profile_figure(np.arange(5.0), {"Monte Carlo": np.ones(5)}, np.ones(4))

@@ -89,6 +89,7 @@ def test_signal_shapes_are_checked(example_loop):
         example_loop.simulate(np.zeros((59, 1)), np.zeros((60, 1)))
 
 
-def test_prefilter_structure_is_reported_unfinished(example_plant):
-    with pytest.raises(SpecError, match=r"structure: the set-point pre-filter structure \(prefilter\) is not implemented yet"):
+def test_prefilter_structure_needs_feedback(example_plant):
+    # The pre-filter structure itself is tested in tests/test_prefilter.py.
+    with pytest.raises(SpecError, match=r"^feedback: the pre-filter structure learns the set-point of a feedback loop"):
         TwoDofLoop(plant=example_plant, structure="prefilter")

@@ -201,6 +201,10 @@ class ConstrainedNormOptimal(LearningLaw):
             ``formulation="condensed"`` with a window above ``DENSE_LIMIT`` samples x channels
             (path ``task.samples``), or a delay not shorter than the trial.
         """
+        if getattr(problem.loop, "structure", "feedforward") == "prefilter":
+            raise SpecError("constrained norm-optimal learning bounds the plant-input feed-forward u_ff and the "
+                            "total input u_ff + u_fb; the pre-filter structure learns a set-point correction "
+                            "instead", path="learning.law")
         workspace = self._workspace(problem, self.delay)
         d, n = workspace.delay, workspace.window
         long = analysis.is_long(problem.lifted(d))

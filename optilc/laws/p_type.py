@@ -85,6 +85,9 @@ class PreviousFeedback(LearningLaw):
         if problem.loop.feedback is None:
             raise SpecError("previous-feedback learning needs a feedback controller; the spec has none",
                             path="learning.law")
+        if getattr(problem.loop, "structure", "feedforward") == "prefilter":
+            raise SpecError("previous-feedback learning adds u_fb to a plant-input feed-forward; the pre-filter "
+                            "structure learns a set-point correction instead", path="learning.law")
         workspace = self._workspace(problem, self.delay)
         workspace.data["shift"] = workspace.delay if self.shift is None else self.shift
         return workspace

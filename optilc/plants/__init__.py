@@ -1,4 +1,4 @@
-"""CasADi plants: LTI ones from python-control (this package grows ode and manipulator plants).
+"""CasADi plants: LTI ones from python-control, and non-linear ones from text ODEs (kind ode).
 
 :func:`build` turns a validated spec section into a plant object.
 """
@@ -9,17 +9,18 @@ import re
 
 from ..errors import SpecError
 from .linear import LinearPlant, from_state_space, from_transfer_function
+from .ode import OdePlant
 
-__all__ = ["LinearPlant", "build"]
+__all__ = ["LinearPlant", "OdePlant", "build"]
 
 
 def build(model, *, dt: float, path: str, default_domain: str,
-          variables: dict[str, float] | None = None) -> LinearPlant:
+          variables: dict[str, float] | None = None) -> LinearPlant | OdePlant:
     """Build a plant or controller from its spec section.
 
     Parameters
     ----------
-    model : TransferFunctionModel or StateSpaceModel
+    model : TransferFunctionModel, StateSpaceModel or OdeModel
         Validated spec section (``optilc.spec``).
     dt : float
         Sample time of the loop in seconds.
@@ -32,7 +33,7 @@ def build(model, *, dt: float, path: str, default_domain: str,
 
     Returns
     -------
-    LinearPlant
+    LinearPlant or OdePlant
     """
     continuous = (model.domain or default_domain) == "continuous"
     # CasADi function names: letters, digits and single underscores.
@@ -46,6 +47,12 @@ def build(model, *, dt: float, path: str, default_domain: str,
         if model.kind == "state_space":
             return from_state_space(model.A, model.B, model.C, model.D, dt=dt, continuous=continuous,
                                     method=model.method, name=name, path=path)
+        if model.kind == "ode":
+            return OdePlant.from_expressions(
+                states=dict(model.states), inputs=list(model.inputs), outputs=dict(model.outputs),
+                parameters=dict(model.parameters), initial_state=dict(model.initial_state), dt=dt,
+                continuous=continuous, substeps=model.substeps, integrator=model.integrator,
+                tolerance=model.tolerance, name=name, path=path)
     except SpecError as error:
         if error.path:
             raise
@@ -53,7 +60,7 @@ def build(model, *, dt: float, path: str, default_domain: str,
     except ValueError as error:  # DimensionError and python-control's own checks
         message = str(error)
         raise (SpecError(message) if message.startswith(path) else SpecError(message, path=path)) from None
-    raise SpecError(f"expected kind transfer_function or state_space, got {model.kind!r}", path=f"{path}.kind")
+    raise SpecError(f"expected kind transfer_function, state_space or ode, got {model.kind!r}", path=f"{path}.kind")
 
 
 def coefficients(values, variables: dict[str, float], *, path: str) -> list[float]:

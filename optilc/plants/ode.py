@@ -20,7 +20,17 @@ with |lambda| h beyond about 2.8) is unstable under it: raise ``substeps``. Righ
 with non-smooth functions (``abs``, ``sign``, ``min``, ``max``, ``floor``, ...) lose the
 fourth order near their kinks.
 
+``integrator="cvodes"`` replaces the fixed steps by SUNDIALS CVODES (adaptive order and step,
+BDF, through ``casadi.integrator``) over each sample, for stiff plants; it is slower (100 to
+150 times per trial here, bench/bench_ode.py) and is a checked option: the tests compare it with RK4.
+
 Discrete plants (``continuous=False``) read the right-hand sides as ``x(k+1)``.
+
+The lifted analysis of the learning laws needs a linear model: :meth:`OdePlant.linearise`
+gives the exact Jacobians of the one-sample map (RK4 or CVODES, by automatic differentiation)
+at a state and input, and :attr:`OdePlant.system` is that linearisation at the initial state
+with zero input, as a python-control discrete state-space system. It describes small
+deviations around the initial state only; the non-linear trial map is what the trials run.
 """
 
 from __future__ import annotations
@@ -37,7 +47,10 @@ import numpy as np
 
 from ..errors import DimensionError, SolverFailure, SpecError
 
-__all__ = ["OdePlant"]
+__all__ = ["INTEGRATORS", "OdePlant"]
+
+#: Integration of continuous plants over one sample.
+INTEGRATORS = ("rk4", "cvodes")
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,6 +78,11 @@ class OdePlant:
         True: ``rhs`` are time derivatives, integrated by RK4; False: next-state maps.
     substeps : int
         RK4 steps per sample (continuous plants only; ignored for discrete ones).
+    integrator : {"rk4", "cvodes"}
+        Fixed-step RK4 with ``substeps`` (default), or adaptive CVODES with relative and
+        absolute tolerances ``tolerance`` (continuous plants only).
+    tolerance : float
+        CVODES relative and absolute tolerance (``integrator="cvodes"`` only).
     name : str
         What it is (for reports and CasADi function names).
     """
@@ -79,6 +97,8 @@ class OdePlant:
     dt: float = 1.0
     continuous: bool = True
     substeps: int = 4
+    integrator: str = "rk4"
+    tolerance: float = 1e-10
     name: str = "plant"
     path: str | None = field(default=None, repr=False)
     _trial_functions: dict = field(default_factory=dict, repr=False, compare=False)
@@ -87,6 +107,14 @@ class OdePlant:
         path = self.path or self.name
         _check_dt(self.dt, path=f"{path}.dt")
         _check_substeps(self.substeps, path=f"{path}.substeps")
+        if self.integrator not in INTEGRATORS:
+            raise SpecError(f"expected one of {', '.join(INTEGRATORS)}, got {self.integrator!r}",
+                            path=f"{path}.integrator")
+        if self.integrator == "cvodes" and not self.continuous:
+            raise SpecError("the cvodes integrator integrates continuous plants; a discrete plant "
+                            "(domain: discrete) has no integrator", path=f"{path}.integrator")
+        if not (isinstance(self.tolerance, numbers.Real) and 0 < self.tolerance < 1):
+            raise SpecError(f"expected a tolerance in (0, 1), got {self.tolerance!r}", path=f"{path}.tolerance")
         x0 = np.zeros(self.nx) if self.initial_state is None else np.asarray(self.initial_state, dtype=float)
         if x0.shape != (self.nx,):
             raise DimensionError(f"{path}.initial_state: expected shape ({self.nx},), got {x0.shape}")
@@ -103,7 +131,8 @@ class OdePlant:
     def from_expressions(cls, *, states: dict[str, str], inputs: list[str], outputs: dict[str, str],
                          parameters: dict[str, float] | None = None,
                          initial_state: dict[str, float] | None = None, dt: float,
-                         continuous: bool = True, substeps: int = 4, name: str = "plant",
+                         continuous: bool = True, substeps: int = 4, integrator: str = "rk4",
+                         tolerance: float = 1e-10, name: str = "plant",
                          path: str | None = None) -> OdePlant:
         """Build a plant from right-hand sides and output equations given as text.
 
@@ -127,6 +156,10 @@ class OdePlant:
             input; False: difference equation.
         substeps : int
             RK4 steps per sample, >= 1.
+        integrator : {"rk4", "cvodes"}
+            Integration over one sample of a continuous plant (see the module docstring).
+        tolerance : float
+            CVODES relative and absolute tolerance.
         name : str
             Plant name; CasADi function names derive from it.
         path : str, optional
@@ -195,7 +228,7 @@ class OdePlant:
         return cls(state_names=state_names, input_names=input_names, output_names=output_names,
                    rhs=rhs, output_expressions=output_expressions, parameters=values,
                    initial_state=np.array(x0), dt=float(dt), continuous=bool(continuous),
-                   substeps=substeps, name=name, path=path)
+                   substeps=substeps, integrator=integrator, tolerance=float(tolerance), name=name, path=path)
 
     def with_substeps(self, substeps: int) -> OdePlant:
         """The same plant integrated with ``substeps`` RK4 steps per sample."""
@@ -222,10 +255,22 @@ class OdePlant:
         """(nx,) initial state of every trial."""
         return self.initial_state.copy()
 
+    def with_integrator(self, integrator: str, *, tolerance: float | None = None) -> OdePlant:
+        """The same plant integrated by ``integrator`` ("rk4" or "cvodes")."""
+        return dataclasses.replace(self, integrator=integrator,
+                                   tolerance=self.tolerance if tolerance is None else tolerance,
+                                   _trial_functions={})
+
+    @property
+    def symbolic(self) -> str:
+        """CasADi symbol type the simulator must use: "SX", or "MX" when CVODES is in the graph."""
+        return "MX" if self.continuous and self.integrator == "cvodes" else "SX"
+
     @property
     def description(self) -> str:
-        how = (f"continuous ODE, RK4 with {self.substeps} sub-steps per sample" if self.continuous
-               else "difference equation")
+        how = ("difference equation" if not self.continuous else
+               f"continuous ODE, CVODES (tolerance {self.tolerance:g}) over each sample"
+               if self.integrator == "cvodes" else f"continuous ODE, RK4 with {self.substeps} sub-steps per sample")
         return f"non-linear plant ({self.nx} states), {how}, dt = {self.dt:g} s"
 
     @cached_property
@@ -269,6 +314,8 @@ class OdePlant:
         x, u, f, _ = self._symbols
         if not self.continuous:
             return ca.Function(f"{self.name}_transition", [x, u], [f], ["x", "u"], ["x_next"])
+        if self.integrator == "cvodes":
+            return self._cvodes_transition()
         rhs = self.vector_field
         h = self.dt / self.substeps
         # Calling SX functions on SX symbols inlines them: the transition is one flat SX graph
@@ -283,6 +330,65 @@ class OdePlant:
         for _ in range(self.substeps):
             x_next = step(x_next, u)
         return ca.Function(f"{self.name}_transition", [x, u], [x_next], ["x", "u"], ["x_next"])
+
+    def _cvodes_transition(self):
+        """CasADi Function ``(x, u) -> x_next``: CVODES over one sample, input held (MX graph)."""
+        import casadi as ca
+
+        x, u, f, _ = self._symbols
+        options = {"abstol": self.tolerance, "reltol": self.tolerance, "max_num_steps": 100_000}
+        sample = ca.integrator(f"{self.name}_cvodes", "cvodes", {"x": x, "p": u, "ode": f}, 0.0, self.dt, options)
+        xm, um = ca.MX.sym("x", self.nx), ca.MX.sym("u", self.nu)
+        return ca.Function(f"{self.name}_transition", [xm, um], [sample(x0=xm, p=um)["xf"]], ["x", "u"], ["x_next"])
+
+    def linearise(self, x: np.ndarray | None = None, u: np.ndarray | None = None):
+        """Exact Jacobians of the one-sample map and of the output at ``(x, u)``.
+
+        Returns ``(A, B, C, D)`` with ``A = d x_next / d x``, ``B = d x_next / d u``,
+        ``C = d y / d x``, ``D = d y / d u``, from CasADi automatic differentiation of the
+        transition the simulator runs (so the RK4 sub-steps or CVODES are included, not the
+        continuous vector field discretised a second way).
+
+        Parameters
+        ----------
+        x : (nx,) ndarray, optional
+            State (default: the initial state).
+        u : (nu,) ndarray, optional
+            Input (default: zero).
+
+        Returns
+        -------
+        A : (nx, nx) ndarray
+        B : (nx, nu) ndarray
+        C : (ny, nx) ndarray
+        D : (ny, nu) ndarray
+        """
+        import casadi as ca
+
+        x = self.initial_state if x is None else np.asarray(x, dtype=float).reshape(self.nx)
+        u = np.zeros(self.nu) if u is None else np.asarray(u, dtype=float).reshape(self.nu)
+        kind = ca.MX if self.symbolic == "MX" else ca.SX
+        xs, us = kind.sym("x", self.nx), kind.sym("u", self.nu)
+        x_next, y = self.transition(xs, us), self.output(xs, us)
+        jacobians = ca.Function("jacobians", [xs, us], [ca.jacobian(x_next, xs), ca.jacobian(x_next, us),
+                                                         ca.jacobian(y, xs), ca.jacobian(y, us)])
+        A, B, C, D = (np.asarray(m, dtype=float) for m in jacobians(x, u))
+        for name, matrix in zip("ABCD", (A, B, C, D)):
+            if not np.all(np.isfinite(matrix)):
+                raise SolverFailure(f"{self.name}: the linearisation's {name} matrix at the initial state "
+                                    "is not finite")
+        return A, B, C, D
+
+    @cached_property
+    def system(self):
+        """python-control discrete system: the linearisation at the initial state, zero input.
+
+        This is the model the lifted analysis (Markov parameters, certificates) of a non-linear
+        plant uses; it is exact only for small deviations from the initial state.
+        """
+        import control
+
+        return control.ss(*self.linearise(), self.dt)
 
     @cached_property
     def output(self):
@@ -304,7 +410,8 @@ class OdePlant:
         import casadi as ca
 
         if samples not in self._trial_functions:
-            x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.nu)
+            kind = ca.MX if self.symbolic == "MX" else ca.SX
+            x, u = kind.sym("x", self.nx), kind.sym("u", self.nu)
             step = ca.Function(f"{self.name}_sample", [x, u], [self.transition(x, u), self.output(x, u)],
                                ["x", "u"], ["x_next", "y"])
             self._trial_functions[samples] = step.mapaccum(f"{self.name}_trial", samples)

@@ -150,13 +150,16 @@ def _environment() -> jinja2.Environment:
     return environment
 
 
-def render_html(context: dict[str, Any]) -> str:
+def render_html(context: dict[str, Any], *, template: str = TEMPLATE) -> str:
     """Render the report page.
 
     Parameters
     ----------
     context : dict
         Report content, see the module docstring for the keys.
+    template : str
+        Template file in ``optilc/report/templates`` (``compare.html.j2`` adds an ``overview``
+        table, ``{"caption", "columns", "rows"}``, above the sections).
 
     Returns
     -------
@@ -171,4 +174,4 @@ def render_html(context: dict[str, Any]) -> str:
     ValueError
         If a figure's ``svg`` is not trusted figure markup (see :func:`trusted_svg`).
     """
-    return _environment().get_template(TEMPLATE).render(**context)
+    return _environment().get_template(template).render(**context)

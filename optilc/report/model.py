@@ -28,6 +28,8 @@ class ReportModel:
 
     context: dict
     summary: dict
+    #: Template of the page (``compare.html.j2`` for robot comparisons).
+    template: str = "report.html.j2"
 
 
 def library_versions() -> dict[str, str]:
@@ -51,7 +53,8 @@ class Verification:
 
 
 def build(design, certificate, runs: list[Verification], *, date: str | None = None,
-          generalisation: tuple = (), drawn: tuple = (), noise=None) -> ReportModel:
+          generalisation: tuple = (), drawn: tuple = (), noise=None, delay_study=None,
+          identification=None, schemes=None, gain_bounds=None) -> ReportModel:
     """Assemble the report of one design.
 
     Parameters
@@ -66,8 +69,19 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         The learned feed-forward applied to other tasks (parameterised laws).
     drawn : tuple of History
         Trials on plants drawn from the uncertainty set (seeded).
-    noise : NoiseStudy or None
-        Monte Carlo batch against the predicted stationary covariance.
+    noise : NoiseStudy, MonteCarloStudy or None
+        Monte Carlo batch against the predicted stationary covariance (a MonteCarloStudy of
+        :mod:`optilc.monte_carlo` also covers trial-varying disturbances and variance profiles).
+    delay_study : DelayStudy or None
+        Gain sweeps per assumed delay (:mod:`optilc.delay_study`).
+    identification : IdentificationStudy or None
+        Delay and Markov estimate from one excited trial (:mod:`optilc.trial_identification`).
+    schemes : tuple of Scheme or None
+        Comparison mode (``compare:``): every law's certificate and trials, primary first
+        (:mod:`optilc.comparison`); summary.json gets ``schemes`` keyed by law name.
+    gain_bounds : GainBounds or None
+        Instantaneous-gain bounds along the design-model trials of a non-linear loop
+        (:func:`optilc.nonlinear.gain_bounds`).
     """
     spec = design.spec
     date = date or _datetime.datetime.now(_datetime.timezone.utc).isoformat(timespec="seconds")
@@ -80,6 +94,11 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         _certificate_section(design, certificate, figures),
         *[_verification_section(design, certificate, run, figures, index) for index, run in enumerate(runs)],
     ]
+    summary["design"]["structure"] = design.loop.structure
+    if design.loop.structure == "prefilter":
+        prefilter = _prefilter_summary(design)
+        summary["design"]["prefilter"] = plain(prefilter)
+        sections.insert(1, _prefilter_section(design, prefilter, runs[0].history, figures))
     if design.synthesis is not None:
         summary["design"]["synthesis"] = plain(_synthesis_summary(design.synthesis))
         sections.insert(2, _synthesis_section(design.synthesis))
@@ -89,12 +108,34 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
              for label, rho, sigma in certificate.per_plant])
         summary["design"]["certificate"]["set"] = certificate.set_description
         sections.insert(2, _plant_set_section(certificate, figures))
-    if noise is not None:
+    from . import study_sections
+
+    if delay_study is not None:
+        summary["verification"]["delay_study"] = plain(study_sections.delay_study_summary(delay_study))
+        sections.append(study_sections.delay_study_section(delay_study, figures))
+    if identification is not None:
+        summary["verification"]["identification"] = plain(study_sections.identification_summary(identification))
+        sections.append(study_sections.identification_section(identification, figures))
+    if noise is not None and hasattr(noise, "prediction"):
+        summary["verification"]["noise"] = plain(study_sections.monte_carlo_summary(noise))
+        sections.append(study_sections.monte_carlo_section(
+            noise, figures, spec, linearised=hasattr(design.loop.plant, "linearise")))
+    elif noise is not None:
         summary["verification"]["noise"] = plain({
             "runs": noise.runs, "measured_rms_mean": noise.measured_rms_mean, "measured_rms_low": noise.measured_rms_low,
             "measured_rms_high": noise.measured_rms_high, "predicted_rms": noise.predicted_rms,
             "noise_free_rms": noise.noise_free_rms, "amplification": noise.amplification})
         sections.append(_noise_section(noise, figures))
+    if gain_bounds is not None:
+        from .nonlinear_section import gain_bounds_section, gain_bounds_summary
+
+        summary["design"]["gain_bounds"] = plain(gain_bounds_summary(gain_bounds, design.law))
+        sections.insert(2, gain_bounds_section(gain_bounds, design.law, figures, _section))
+    if schemes:
+        from .comparison_section import comparison_section, schemes_summary
+
+        summary["schemes"] = plain(schemes_summary(schemes))
+        sections.append(comparison_section(schemes, figures, _section))
     if drawn:
         summary["verification"]["set"] = plain(_drawn_summary(drawn))
         sections.append(_drawn_section(drawn, certificate, figures))
@@ -241,8 +282,9 @@ def _design_section(design) -> dict:
     rows = [
         ["plant", loop.plant.description],
         ["feedback K", feedback],
-        ["structure", f"{loop.structure}: u = u_ff + K (r - y)" if loop.feedback is not None
-         else f"{loop.structure}: u = u_ff"],
+        ["structure", _structure_text(loop)],
+        ["actuator", "none (input applied as commanded)" if getattr(loop, "actuator", None) is None
+         else loop.actuator.description],
         ["sample time", f"{loop.dt:g} s"],
         ["trial length", f"{design.t.size} samples ({design.t[-1]:g} s)"],
         ["reference", _signal_text(spec.task.reference)],
@@ -255,8 +297,83 @@ def _design_section(design) -> dict:
         ["actual plant", design.actual_loop.plant.description if design.actual_loop else "none (design model only)"],
     ]
     paragraphs = [spec.description] if spec.description else []
+    if hasattr(loop.plant, "linearise"):
+        paragraphs.append(_ode_plant_text(loop.plant))
     return _section("design", "Design", paragraphs=paragraphs,
                     tables=[{"caption": "What was designed", "columns": ["item", "value"], "rows": rows}])
+
+
+def _ode_plant_text(plant) -> str:
+    """The equations of a non-linear plant as the spec gave them, and what the analysis uses."""
+    states = "; ".join(f"{name}' = {expression.text}" if plant.continuous else f"{name}(k+1) = {expression.text}"
+                       for name, expression in zip(plant.state_names, plant.rhs))
+    outputs = "; ".join(f"{name} = {expression.text}" for name, expression in
+                        zip(plant.output_names, plant.output_expressions))
+    parameters = ", ".join(f"{name} = {value:g}" for name, value in plant.parameters.items()) or "none"
+    return (f"Non-linear plant: {states}; outputs {outputs}; parameters {parameters}; initial state "
+            f"{', '.join(f'{n} = {v:g}' for n, v in zip(plant.state_names, plant.initial_state))}. "
+            "The learning laws and the certificate use its linearisation at the initial state with zero "
+            "input (exact CasADi Jacobians of the one-sample map); every trial runs the non-linear plant.")
+
+
+def _structure_text(loop) -> str:
+    if loop.structure == "prefilter":
+        return "prefilter (Fig. 5.2a): s = Q r + rho, u = K (s - y); the law learns rho"
+    return (f"{loop.structure}: u = u_ff + K (r - y)" if loop.feedback is not None
+            else f"{loop.structure}: u = u_ff")
+
+
+def _prefilter_summary(design) -> dict:
+    """Pre-filter Q, the loop's position error and the conditioning of the two lifted maps."""
+    from ..prefilter import conditioning
+
+    q = design.loop.prefilter
+    return {"alpha": q.alpha, "beta": q.beta, "gain": list(q.gain), "gain_source": q.gain_source,
+            "position_error": list(q.position_error), "method": q.method,
+            **conditioning(design.loop, design.t.size)}
+
+
+def _prefilter_section(design, data: dict, history, figures) -> dict:
+    """Why the pre-filter structure, what Q is, and cond(H) of G against that of T (computed)."""
+    rows = [
+        ["Q(s)", "Ke (alpha s + 1) / (beta s + 1)" if data["beta"] > 0 else "Ke (a pure gain)"],
+        ["alpha, beta", f"{data['alpha']:g} s, {data['beta']:g} s"],
+        ["discretisation", f"{data['method']} at dt = {design.loop.dt:g} s"],
+        ["position error e_p = 1 - T(1)", ", ".join(f"{v:.4g}" for v in data["position_error"])],
+        ["Ke", ", ".join(f"{v:.4g}" for v in data["gain"])
+         + (" (auto: 1 / (1 - e_p))" if data["gain_source"] == "auto" else " (given)")],
+        ["largest pole magnitude of G / of the closed loop",
+         f"{data['open_loop_pole_radius']:.4g} / {data['closed_loop_pole_radius']:.4g}"],
+        ["cond(H) of the open-loop plant G", _finite(data["open_loop_condition"])],
+        ["cond(H) of T = (I + G K)^-1 G K (learned on)", _finite(data["learned_condition"])],
+    ]
+    unstable = ("The plant is open-loop unstable (a pole outside the unit circle), so its own lifted H is badly "
+                "conditioned and learning on it directly would be fragile; " if data["open_loop_unstable"] else "")
+    paragraphs = [
+        "Structure: set-point pre-filter (Fig. 5.2a of [SA], ILC-NOTES section 6). The loop tracks the "
+        "set-point s = Q r + rho, u = K (s - y - n); the law learns the reference correction rho from the task "
+        "error e = r - y, through the complementary sensitivity T = (I + G K)^-1 G K.",
+        unstable + "here learning acts through the stabilised loop T instead (both condition numbers below are "
+        "computed on the lifted matrices of this trial length).",
+        "Learned actions are tied to K: learning changes only the set-point, and the plant input is always K "
+        "applied to the loop error, so u can only be what K makes of s - y. The error converges to zero only "
+        "where T is invertible on the learning window (its first Markov block non-singular), and a faster or "
+        "different input than K produces from the set-point cannot be learned.",
+    ]
+    if not data["computed"]:
+        paragraphs.append("The trial is too long for dense condition numbers (DESIGN.md numerical rules): "
+                          "they are not computed.")
+    first, last = history.trials[0], history.trials[-1]
+    k = len(history.trials) - 1
+    figs = [{"title": "Reference, pre-filtered and learned set-point", "svg": figures.tracking_figure(
+        history.t, history.reference, {"Q r (trial 0 set-point)": first.setpoint,
+                                       f"learned set-point s = Q r + rho (trial {k})": last.setpoint,
+                                       f"output y (trial {k})": last.y}),
+             "caption": "The reference r (dashed), what the pre-filter makes of it, the set-point learning arrived "
+                        "at, and the output it produces."}]
+    return _section("prefilter", "Pre-filter structure", paragraphs=paragraphs, figures=figs,
+                    tables=[{"caption": "Set-point pre-filter and conditioning", "columns": ["item", "value"],
+                             "rows": rows}])
 
 
 def _short(value) -> str:
@@ -579,8 +696,12 @@ def _verification_section(design, certificate, run: Verification, figures, index
             h.t, h.reference, {"trial 0": h.trials[0].y, f"trial {last}": h.trials[-1].y}),
          "caption": "Reference (dashed) and plant output in the first and the last trial."},
         {"title": "Inputs of the last trial", "svg": figures.inputs_figure(
-            h.t, {f"u_ff (trial {last})": h.trials[-1].u_ff, f"u_fb (trial {last})": h.trials[-1].u_fb}),
-         "caption": "Learned feed-forward and remaining feedback input."},
+            h.t, {f"u_ff (trial {last})": h.trials[-1].u_ff, f"u_fb (trial {last})": h.trials[-1].u_fb}
+            if design.loop.structure != "prefilter" else
+            {f"rho, set-point correction (trial {last})": h.trials[-1].u_ff,
+             f"plant input u = K (s - y) (trial {last})": h.trials[-1].u_fb}),
+         "caption": "Learned feed-forward and remaining feedback input." if design.loop.structure != "prefilter"
+         else "Learned set-point correction rho and the plant input K makes of it."},
     ]
     active = _active_constraints(h)
     tables_extra = []

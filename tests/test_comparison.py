@@ -1,0 +1,121 @@
+"""Comparison mode (``compare:``) and the non-linear design designs/nonlinear_valve_tank.yaml.
+
+Checks: each scheme's trials equal a separate ``ilc.run`` of that law; Newton ILC converges
+quadratically on the non-linear tank where P-type converges linearly; the gain bounds reported
+for the design equal ``2 / g_h`` recomputed from the dense trial Jacobian; summary.json has the
+``schemes`` object with the DESIGN.md keys per law; spec errors name their key path.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from optilc import ilc
+from optilc.analysis import certify
+from optilc.comparison import compare_laws, trials_to_reach
+from optilc.design import build
+from optilc.errors import SpecError
+from optilc.nonlinear import TrialMap, gain_bounds
+from optilc.spec import load, loads
+
+DESIGN = Path(__file__).resolve().parents[1] / "designs" / "nonlinear_valve_tank.yaml"
+
+
+@pytest.fixture(scope="module")
+def tank():
+    built = build(load(DESIGN))
+    problem = ilc.LearningProblem(loop=built.loop, samples=built.t.size)
+    certificate = certify(built.law, problem)
+    history = ilc.run(built.loop, built.law, reference=built.reference, trials=built.trials,
+                      disturbances=built.disturbances)
+    schemes = compare_laws(built, primary_certificate=certificate, primary_history=history)
+    return built, schemes
+
+
+def test_schemes_are_the_primary_law_then_compare_entries(tank):
+    built, schemes = tank
+    assert [s.name for s in schemes] == ["p_type", "newton"]
+    assert [s.path for s in schemes] == ["learning", "compare[0]"]
+    # The Newton scheme's trials are exactly a separate run of that law.
+    alone = ilc.run(built.loop, schemes[1].law, reference=built.reference, trials=built.trials,
+                    disturbances=built.disturbances)
+    np.testing.assert_array_equal(alone.error_norm, schemes[1].history.error_norm)
+    # Trial 0 is the same for every scheme (no learning yet).
+    assert schemes[0].history.error_norm[0] == schemes[1].history.error_norm[0]
+
+
+def test_newton_converges_quadratically_and_p_type_linearly(tank):
+    _, (p_type, newton) = tank
+    e_p, e_n = p_type.history.error_norm, newton.history.error_norm
+    # Measured: Newton 8.146, 3.33, 2.18, 0.261, 8.8e-3, 1.5e-5, 4.9e-11, then ~1e-15 (rounding).
+    assert e_n[7] < 1e-12 * e_n[0]
+    # Quadratic phase: e_{k+1} <= C e_k^2 with one C over trials 3..6 (C ~ 0.2 measured).
+    ratios = e_n[4:7] / e_n[3:6] ** 2
+    assert np.all(ratios < 1.0), ratios
+    # P-type: linear convergence, the per-trial ratio stays between 0.3 and 0.8 (0.15 .. 0.74 measured
+    # after the first trial), and it is far from Newton's accuracy after 10 trials.
+    assert 1e-4 * e_p[0] < e_p[-1] < 2e-3 * e_p[0]
+    assert np.all(e_p[1:] / e_p[:-1] < 0.8)
+    # Newton is below 1e-6 of trial 0 at trial 6; P-type does not reach 1e-3 within 10 trials.
+    assert trials_to_reach(e_n, 1e-6) == 6 and trials_to_reach(e_p, 1e-3) is None
+
+
+def test_gain_bounds_equal_the_dense_jacobian_diagonal(tank):
+    """g_h along trial 0 is the max of the trial Jacobian's first sub-diagonal (delay 1)."""
+    built, (p_type, _) = tank
+    trial_map = TrialMap(loop=built.loop, reference=built.reference)
+    u0 = p_type.history.trials[3].u_ff
+    J = trial_map.jacobian(u0)
+    diagonal = np.diag(J, k=-1)  # dy(t+1)/du(t), t = 0..N-2
+    bounds = gain_bounds(built.loop, [u0], reference=built.reference)
+    assert abs(bounds.g_high - diagonal.max()) < 1e-12 * diagonal.max()
+    assert abs(bounds.g_low - diagonal.min()) < 1e-12 * diagonal.max()
+    assert abs(bounds.eta_range.high - 2 / diagonal.max()) < 1e-9 * bounds.eta_range.high
+    # The design's eta = 20 is inside, with margin: 2/g_h ~ 122.
+    assert 20 < bounds.eta_range.high
+
+
+def test_design_cli_writes_schemes(tmp_path):
+    out = tmp_path / "tank"
+    result = subprocess.run([sys.executable, "-m", "optilc.cli", "design", str(DESIGN), "--out", str(out)],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["schemes"]) == {"p_type", "newton"}
+    for name, scheme in summary["schemes"].items():
+        assert scheme["design"]["law"] == name
+        assert {"spectral_radius", "max_singular_value", "robust", "plants"} <= set(scheme["design"]["certificate"])
+        verification = scheme["verification"]
+        assert verification["trials"] == 10
+        for key in ("error_norm", "error_rms", "error_max", "feedback_norm"):
+            assert len(verification[key]) == 11
+    # The primary law's verification is the DESIGN.md one.
+    assert summary["schemes"]["p_type"]["verification"]["error_norm"] == summary["verification"]["error_norm"]
+    assert summary["design"]["gain_bounds"]["sign_definite"] is True
+    assert "gain bounds: g(t) in" in result.stderr
+    html = (out / "report.html").read_text()
+    assert "Comparison of learning laws" in html and "Non-linear gain bounds" in html
+
+
+BASE = DESIGN.read_text()
+
+
+@pytest.mark.parametrize("change, match", [
+    (("  - {law: newton, beta: 1.0}", "  - {law: p_type, eta: 10}"),
+     r"compare\[0\]\.law: expected each law once in learning and compare, got 'p_type' twice"),
+    (("  - {law: newton, beta: 1.0}", "  - {law: newton, beta: 1.5}"), r"compare\[0\]\.beta: expected a number <= 1\.0, got 1\.5"),
+    (("  - {law: newton, beta: 1.0}", "  - {law: newton, betta: 1.0}"), r"did you mean 'beta'"),
+    (("learning: {law: p_type, eta: 20}", "learning: {law: newton}"), r"learning\.law: newton learning has no lifted"),
+    (("  - {law: newton, beta: 1.0}", "  - {law: ailc}"), r"compare\[0\]\.law: the robot law 'ailc' needs plant\.kind"),
+])
+def test_comparison_spec_errors(change, match):
+    text = BASE.replace(*change)
+    assert text != BASE
+    with pytest.raises(SpecError, match=match):
+        build(loads(text))
