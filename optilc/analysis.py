@@ -760,6 +760,11 @@ def _statement(result: Convergence, lifted: LiftedSystem) -> str:
                      f"by up to {result.transient_peak:.4g} before it decays.")
     if result.domain == "input":
         parts.append("With a Q-filter the error converges to a non-zero limit (the fixed point).")
+    if lifted.delay > lifted.relative_degree:
+        parts.append("The assumed delay exceeds the relative degree, so H' is not triangular and its "
+                     "eigenvalues (hence rho) can be ill-conditioned: rounding-level changes of the Markov "
+                     "parameters may move them; the largest singular value is the robust figure "
+                     "(see verify.delay_study).")
     if result.method == "frequency bound":
         parts.append("(Long trial: the eigenvalues are exact; the singular value is the frequency-"
                      "response bound sampled on an FFT grid, not the lifted matrix's own norm.)")

@@ -867,7 +867,9 @@ class DesignSpec(SpecModel):
 
     @property
     def dt(self) -> float:
-        """Sample time of the loop in seconds (the plant's dt)."""
+        """Sample time of the loop in seconds: the plant's dt (a robot motion's ``task.dt``)."""
+        if self.plant.kind == "planar_manipulator":
+            return float(self.task.dt)
         return float(self.plant.dt)
 
     @property

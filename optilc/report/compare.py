@@ -59,40 +59,32 @@ def _panels(rows: int, *, height: float = 1.9):
     return fig, axes
 
 
-def joint_error_figure(t: np.ndarray, errors: dict[str, np.ndarray]) -> str:
-    """Final-trial joint errors e_i(t) (rad) of every scheme, one panel per joint."""
+def _per_joint_figure(t: np.ndarray, series: dict[str, np.ndarray], ylabel: str) -> str:
+    """Signals (N, n) of several curves against time, one panel per joint (``ylabel`` has ``{i}``)."""
     from .figures import figure_to_svg
 
-    n = next(iter(errors.values())).shape[1]
+    n = next(iter(series.values())).shape[1]
     fig, axes = _panels(n)
-    for name, e in errors.items():
-        ts, es = _decimate(t, e)
+    for name, values in series.items():
+        ts, vs = _decimate(t, values)
         for i, ax in enumerate(axes):
-            ax.plot(ts, es[:, i], linewidth=1.0, label=name)
+            ax.plot(ts, vs[:, i], linewidth=1.0, label=name)
     for i, ax in enumerate(axes):
-        ax.set_ylabel(f"e{i + 1} (rad)")
+        ax.set_ylabel(ylabel.format(i=i + 1))
         ax.grid(True, alpha=0.5)
-    axes[0].legend(fontsize="small", ncol=len(errors))
+    axes[0].legend(fontsize="small", ncol=len(series))
     axes[-1].set_xlabel("t (s)")
     return figure_to_svg(fig)
+
+
+def joint_error_figure(t: np.ndarray, errors: dict[str, np.ndarray]) -> str:
+    """Final-trial joint errors e_i(t) (rad) of every scheme, one panel per joint."""
+    return _per_joint_figure(t, errors, "e{i} (rad)")
 
 
 def torque_figure(t: np.ndarray, components: dict[str, np.ndarray]) -> str:
     """Torque components (N m) of one trial, one panel per joint."""
-    from .figures import figure_to_svg
-
-    n = next(iter(components.values())).shape[1]
-    fig, axes = _panels(n)
-    for name, u in components.items():
-        ts, us = _decimate(t, u)
-        for i, ax in enumerate(axes):
-            ax.plot(ts, us[:, i], linewidth=1.0, label=name)
-    for i, ax in enumerate(axes):
-        ax.set_ylabel(f"joint {i + 1} (N m)")
-        ax.grid(True, alpha=0.5)
-    axes[0].legend(fontsize="small", ncol=len(components))
-    axes[-1].set_xlabel("t (s)")
-    return figure_to_svg(fig)
+    return _per_joint_figure(t, components, "joint {i} (N m)")
 
 
 def estimates_figure(series: dict[str, np.ndarray], truth: np.ndarray) -> str:
