@@ -594,10 +594,39 @@ def certify(law, problem, *, plant_set=None) -> Certificate:
     -------
     Certificate
     """
+    if getattr(law, "nonlinear", False):
+        if plant_set is not None:
+            raise SpecError(f"{law.name} learning is certified locally on the design model only; plant sets "
+                            "(uncertainty) need a linear law", path="uncertainty")
+        return _linearisation_caveats(_newton_certificate(law, problem), problem.loop)
     nominal = _linearisation_caveats(_certify_one(law, problem), problem.loop)
     if plant_set is None:
         return nominal
     return _certify_set(law, problem, nominal, plant_set)
+
+
+def _newton_certificate(law, problem) -> Certificate:
+    """Newton ILC's local certificate (:func:`optilc.nonlinear.newton_certificate`) as a Certificate.
+
+    The iteration is the linearised error iteration at trial 0, ``M = I - beta J J^{-1}``
+    (``(1 - beta) I`` on the design model for Newton with the structural delay, whose
+    eigenvalues are then known exactly); the lifted fields (first Markov block, condition
+    number) are those of the trial Jacobian, not of a lifted LTI model.
+    """
+    from .nonlinear import newton_certificate
+
+    local = newton_certificate(law, problem)
+    lifted = problem.lifted(local.delay)
+    exact = law.method == "newton" and local.delay == lifted.relative_degree and np.isfinite(local.spectral_radius)
+    eigenvalues = (np.full(local.window * problem.ny, 1.0 - float(law.beta), dtype=complex) if exact
+                   else np.array([], dtype=complex))
+    sigma = local.max_singular_value
+    result = Convergence(iteration_matrix=None, eigenvalues=eigenvalues, spectral_radius=local.spectral_radius,
+                         max_singular_value=sigma,
+                         transient_peak=1.0 if np.isfinite(sigma) and sigma < 1 else float("nan"),
+                         domain="error", method="local Jacobian (Newton)")
+    return _single_plant_certificate(law, lifted, result, local.statement, eta_ranges=(None, None),
+                                     deadbeat=None, condition=local.condition_number)
 
 
 def _linearisation_caveats(certificate: Certificate, loop) -> Certificate:
@@ -605,7 +634,10 @@ def _linearisation_caveats(certificate: Certificate, loop) -> Certificate:
     import dataclasses
 
     notes = []
-    if hasattr(loop.plant, "linearise"):
+    if hasattr(loop.plant, "linearise") and certificate.convergence.method.startswith("local Jacobian"):
+        notes.append("The plant is non-linear: the analysis below uses the exact Jacobian of its trial map "
+                     "at trial 0; the trials run the non-linear plant.")
+    elif hasattr(loop.plant, "linearise"):
         notes.append("The plant is non-linear: this certificate is for its linearisation at the initial "
                      "state with zero input (exact Jacobians of the one-sample map), a local result; "
                      "the trials run the non-linear plant.")
@@ -808,9 +840,7 @@ def assess(history, law, problem) -> Assessment:
     changed by learning and are carried unchanged.
     """
     if getattr(law, "nonlinear", False):
-        # A non-linear law (Newton ILC) has no lifted model to predict with; its linear_model
-        # says so and names the non-linear certificate to use instead.
-        law.linear_model(problem)
+        return _assess_on_design_model(history, law, problem)
     delay = law.init(problem).delay
     lifted = problem.lifted(delay)
     d, n = lifted.delay, lifted.samples
@@ -840,6 +870,33 @@ def assess(history, law, problem) -> Assessment:
         feedback_reduction=float(feedback[-1] / feedback[0]) if feedback[0] > 0 else float("nan"),
     )
 
+
+
+def _assess_on_design_model(history, law, problem) -> Assessment:
+    """A non-linear law (Newton ILC) has no lifted model: its prediction is the design model itself.
+
+    The same law runs the same number of trials on the non-linear design loop (the problem's
+    reference and repetitive disturbances, no noise); on the design model the prediction equals
+    the simulation, on an actual plant the deviation measures the mismatch. No limit is
+    predicted (NaN).
+    """
+    from .ilc import Disturbances, run
+
+    if problem.reference is None:
+        raise SpecError(f"assessing {law.name} learning needs the task's reference in the LearningProblem",
+                        path="task.reference")
+    quiet = None if problem.disturbances is None else Disturbances(output=problem.disturbances.output,
+                                                                   input=problem.disturbances.input)
+    model = run(problem.loop, law, reference=problem.reference, trials=len(history.trials) - 1, disturbances=quiet)
+    predicted, simulated = model.error_norm, history.error_norm
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = simulated[1:] / simulated[:-1]
+    feedback = history.feedback_norm
+    return Assessment(
+        predicted_error_norm=predicted, simulated_error_norm=simulated, ratios=ratios,
+        prediction_deviation=float(np.max(np.abs(simulated - predicted)) / max(simulated[0], 1e-300)),
+        limit_error_norm=float("nan"),
+        feedback_reduction=float(feedback[-1] / feedback[0]) if feedback[0] > 0 else float("nan"))
 
 
 def _predict_dense(lifted, linear, inside0, count):

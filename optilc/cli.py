@@ -91,7 +91,8 @@ def _design(args) -> int:
         built = design.build(loaded)
     for warning in caught:
         progress(f"warning: {warning.message}")
-    problem = ilc.LearningProblem(loop=built.loop, samples=loaded.task.samples)
+    problem = ilc.LearningProblem(loop=built.loop, samples=loaded.task.samples, reference=built.reference,
+                                  disturbances=built.disturbances)
     if built.synthesis is not None:
         progress(f"synthesis: {_synthesis_line(built.synthesis)}")
     certificate = analysis.certify(built.law, problem, plant_set=built.plant_set)

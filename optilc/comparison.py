@@ -28,7 +28,7 @@ class Scheme:
     path : str
         Key path of its learning section (``learning`` or ``compare[i]``).
     law : LearningLaw
-    certificate : Certificate or NewtonCertificate
+    certificate : Certificate
         What was proven for this law on the design model (see the module docstring).
     history : History
         Its trials on the design loop.
@@ -45,13 +45,9 @@ class Scheme:
 
 
 def scheme_certificate(law, problem):
-    """The certificate that fits the law: lifted linear, or local Newton (non-linear laws)."""
+    """The law's certificate on the design model: lifted linear, or local Jacobian for Newton ILC."""
     from .analysis import certify
 
-    if getattr(law, "name", None) == "newton":
-        from .nonlinear import newton_certificate
-
-        return newton_certificate(law, problem)
     return certify(law, problem)
 
 

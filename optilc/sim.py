@@ -90,18 +90,31 @@ class Actuator:
                                      f"got {value.size}")
 
     def apply(self, command, previous, dt: float):
-        """CasADi expressions ``(applied input, new rate-limiter state)`` for one sample."""
+        """CasADi expressions ``(applied input, new rate-limiter state)`` for one sample.
+
+        The limits are written with ``if_else`` so that a command exactly at a limit counts as
+        inside: its derivative is 1 there (``fmin``/``fmax`` would give 1/2 at the tie, which
+        halves the Jacobian of a trial that starts at ``u = 0`` on a limit of 0).
+        """
         import casadi as ca
+
+        size = command.shape[0]
+
+        def clip(value, low, high):
+            if low is not None:
+                value = ca.if_else(value < low, low, value)
+            if high is not None:
+                value = ca.if_else(value > high, high, value)
+            return value
+
+        def per_input(values):
+            return None if values is None else ca.DM(np.broadcast_to(values, (size,)).copy())
 
         limited = command
         if self.rate is not None:
-            step = ca.DM(np.broadcast_to(self.rate * dt, (command.shape[0],)).copy())
-            limited = previous + ca.fmin(ca.fmax(command - previous, -step), step)
-        applied = limited
-        if self.lower is not None:
-            applied = ca.fmax(applied, ca.DM(np.broadcast_to(self.lower, (command.shape[0],)).copy()))
-        if self.upper is not None:
-            applied = ca.fmin(applied, ca.DM(np.broadcast_to(self.upper, (command.shape[0],)).copy()))
+            step = per_input(self.rate * dt)
+            limited = previous + clip(command - previous, -step, step)
+        applied = clip(limited, per_input(self.lower), per_input(self.upper))
         return applied, limited
 
     @property

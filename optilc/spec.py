@@ -1227,11 +1227,9 @@ def _check_robot(spec: DesignSpec) -> bool:
         if spec.feedback is not None and spec.feedback.kind == "pd":
             raise SpecError(f"the robot PD feedback (kind pd) needs plant.kind: planar_manipulator, got "
                             f"{spec.plant.kind!r}", path="feedback.kind")
-        if spec.learning.law == "newton":
-            raise SpecError("newton learning has no lifted linear certificate for the report's certificate "
-                            "section (not implemented yet for a primary law): give a linear law as "
-                            "learning (e.g. p_type) and newton in compare:, where it gets its local "
-                            "Jacobian certificate", path="learning.law")
+        if spec.learning.law == "newton" and spec.uncertainty is not None:
+            raise SpecError("newton learning is certified locally on the design model only; plant sets "
+                            "(uncertainty) need a linear law", path="uncertainty")
         _check_distinct_laws(laws)
         return False
     for path, law in laws:

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from optilc import ilc
-from optilc.analysis import certify
+from optilc.analysis import assess, certify
 from optilc.comparison import compare_laws, trials_to_reach
 from optilc.design import build
 from optilc.errors import SpecError
@@ -53,17 +53,17 @@ def test_schemes_are_the_primary_law_then_compare_entries(tank):
 def test_newton_converges_quadratically_and_p_type_linearly(tank):
     _, (p_type, newton) = tank
     e_p, e_n = p_type.history.error_norm, newton.history.error_norm
-    # Measured: Newton 8.146, 3.33, 2.18, 0.261, 8.8e-3, 1.5e-5, 4.9e-11, then ~1e-15 (rounding).
-    assert e_n[7] < 1e-12 * e_n[0]
-    # Quadratic phase: e_{k+1} <= C e_k^2 with one C over trials 3..6 (C ~ 0.2 measured).
-    ratios = e_n[4:7] / e_n[3:6] ** 2
+    # Measured: Newton 8.146, 0.982, 0.0949, 1.78e-3, 8.69e-7, 2.67e-13, then ~1e-15 (rounding).
+    assert e_n[5] < 1e-12 * e_n[0]
+    # Quadratic phase: e_{k+1} <= C e_k^2 with one C over trials 1..5 (C from 0.10 to 0.35 measured).
+    ratios = e_n[2:6] / e_n[1:5] ** 2
     assert np.all(ratios < 1.0), ratios
     # P-type: linear convergence, the per-trial ratio stays between 0.3 and 0.8 (0.15 .. 0.74 measured
     # after the first trial), and it is far from Newton's accuracy after 10 trials.
     assert 1e-4 * e_p[0] < e_p[-1] < 2e-3 * e_p[0]
     assert np.all(e_p[1:] / e_p[:-1] < 0.8)
-    # Newton is below 1e-6 of trial 0 at trial 6; P-type does not reach 1e-3 within 10 trials.
-    assert trials_to_reach(e_n, 1e-6) == 6 and trials_to_reach(e_p, 1e-3) is None
+    # Newton is below 1e-6 of trial 0 at trial 4; P-type does not reach 1e-3 within 10 trials.
+    assert trials_to_reach(e_n, 1e-6) == 4 and trials_to_reach(e_p, 1e-3) is None
 
 
 def test_gain_bounds_equal_the_dense_jacobian_diagonal(tank):
@@ -111,7 +111,7 @@ BASE = DESIGN.read_text()
      r"compare\[0\]\.law: expected each law once in learning and compare, got 'p_type' twice"),
     (("  - {law: newton, beta: 1.0}", "  - {law: newton, beta: 1.5}"), r"compare\[0\]\.beta: expected a number <= 1\.0, got 1\.5"),
     (("  - {law: newton, beta: 1.0}", "  - {law: newton, betta: 1.0}"), r"did you mean 'beta'"),
-    (("learning: {law: p_type, eta: 20}", "learning: {law: newton}"), r"learning\.law: newton learning has no lifted"),
+    (("verify:\n", "uncertainty: {kind: multiplicative, sigma_m: 0.1}\nverify:\n"), r"uncertainty: plant sets"),
     (("  - {law: newton, beta: 1.0}", "  - {law: ailc}"), r"compare\[0\]\.law: the robot law 'ailc' needs plant\.kind"),
 ])
 def test_comparison_spec_errors(change, match):
@@ -119,3 +119,27 @@ def test_comparison_spec_errors(change, match):
     assert text != BASE
     with pytest.raises(SpecError, match=match):
         build(loads(text))
+
+
+@pytest.mark.parametrize("beta", [1.0, 0.5])
+def test_newton_as_the_primary_law(beta):
+    """Newton's local certificate on the design model: M = (1 - beta) I exactly (structural delay)."""
+    text = BASE.replace("learning: {law: p_type, eta: 20}", f"learning: {{law: newton, beta: {beta}}}").replace(
+        "  - {law: newton, beta: 1.0}", "  - {law: p_type, eta: 20}")
+    built = build(loads(text))
+    problem = ilc.LearningProblem(loop=built.loop, samples=built.t.size, reference=built.reference,
+                                  disturbances=built.disturbances)
+    certificate = certify(built.law, problem)
+    assert certificate.convergence.method == "local Jacobian (Newton)"
+    assert abs(certificate.spectral_radius - (1 - beta)) < 1e-12
+    assert np.allclose(certificate.convergence.eigenvalues, 1 - beta)
+    assert "local" in certificate.statement
+    history = ilc.run(built.loop, built.law, reference=built.reference, trials=4, disturbances=built.disturbances)
+    assessment = assess(history, built.law, problem)
+    # The prediction of a non-linear law is the design model itself: equal to the simulation here.
+    np.testing.assert_array_equal(assessment.predicted_error_norm, history.error_norm)
+    if beta == 0.5:
+        # Damped Newton converges linearly at about 1 - beta near the solution (0.5 measured from trial 2 on).
+        ratios = history.error_norm[1:] / history.error_norm[:-1]
+        assert np.all(np.abs(ratios[1:] - 0.5) < 0.05), ratios
+

@@ -199,17 +199,26 @@ def test_long_trial_runs_matrix_free():
     assert window_error(history, 5, 1) <= 1e-10 * window_error(history, 0, 1)
 
 
-def test_linear_model_certify_and_assess_refuse_clearly():
+def test_linear_model_refuses_and_certify_assess_use_the_local_analysis():
+    """No lifted linear model; certify gives the local Jacobian certificate, assess the design-model run."""
     _, lti_loop = discrete_lti_loops()
     problem = LearningProblem(loop=lti_loop, samples=30, reference=np.ones((30, 1)))
     law = NewtonIlc()
     with pytest.raises(SpecError, match=r"learning\.law: newton learning is non-linear"):
         law.linear_model(problem)
-    with pytest.raises(SpecError, match=r"learning\.law: newton learning is non-linear.*newton_certificate"):
-        certify(law, problem)
-    history = run(lti_loop, law, reference=np.ones((30, 1)), trials=1)
-    with pytest.raises(SpecError, match=r"learning\.law: newton learning is non-linear"):
-        assess(history, law, problem)
+    certificate = certify(law, problem)
+    local = newton_certificate(law, problem)
+    assert certificate.convergence.method == "local Jacobian (Newton)"
+    assert certificate.spectral_radius == local.spectral_radius == 0.0  # beta = 1 on the model: deadbeat
+    assert certificate.statement == local.statement
+    with pytest.raises(SpecError, match=r"uncertainty: newton learning is certified locally"):
+        certify(law, problem, plant_set=object())
+    history = run(lti_loop, law, reference=np.ones((30, 1)), trials=2)
+    assessment = assess(history, law, problem)
+    np.testing.assert_array_equal(assessment.predicted_error_norm, history.error_norm)
+    assert assessment.prediction_deviation == 0.0 and np.isnan(assessment.limit_error_norm)
+    with pytest.raises(SpecError, match=r"task\.reference: assessing newton learning needs the task's reference"):
+        assess(history, law, LearningProblem(loop=lti_loop, samples=30))
 
 
 @pytest.mark.parametrize("options, match", [

@@ -223,3 +223,22 @@ def test_actuator_dimension_check_and_feedthrough():
     plant = from_state_space([[-1.0]], [[1.0]], [[1.0]], [[0.5]], dt=0.1, continuous=True)
     with pytest.raises(SpecError, match=r"actuator: an actuator with limits needs a strictly proper plant"):
         TwoDofLoop(plant=plant, actuator=Actuator(upper=1.0))
+
+
+def test_actuator_derivative_at_a_limit_is_one_inside_zero_outside():
+    """A command exactly on a limit counts as inside (slope 1), beyond it the slope is 0.
+
+    fmax/fmin give slope 1/2 at the tie, which halved the Jacobian of a trial starting at
+    u = 0 on a lower limit of 0 (and made a full Newton step twice too long).
+    """
+    import casadi as ca
+
+    actuator = Actuator(lower=0.0, upper=1.0, rate=10.0)
+    command, previous = ca.SX.sym("c"), ca.SX.sym("p")
+    applied, _ = actuator.apply(command, previous, 0.01)
+    slope = ca.Function("slope", [command, previous], [ca.jacobian(applied, command)])
+    # Rate step 10 * 0.01 = 0.1 around previous = 0.5: slope 1 inside, 0 when rate-limited.
+    assert float(slope(0.55, 0.5)) == 1.0 and float(slope(0.7, 0.5)) == 0.0
+    assert float(slope(0.0, 0.05)) == 1.0  # on the lower limit 0, within the rate step: inside
+    assert float(slope(-0.01, 0.0)) == 0.0  # below the lower limit: saturated
+    assert float(slope(1.0, 0.95)) == 1.0 and float(slope(1.01, 0.95)) == 0.0

@@ -10,17 +10,11 @@ __all__ = ["comparison_section", "schemes_summary"]
 
 
 def _certificate_entry(certificate) -> dict:
-    """The DESIGN.md certificate keys of one scheme (linear or local Newton certificate)."""
-    if hasattr(certificate, "convergence"):  # optilc.analysis.Certificate
-        return {"spectral_radius": certificate.spectral_radius,
-                "max_singular_value": certificate.max_singular_value,
-                "robust": certificate.robust, "plants": certificate.plants,
-                "method": certificate.convergence.method, "statement": certificate.statement}
+    """The DESIGN.md certificate keys of one scheme (lifted, or local Jacobian for Newton ILC)."""
     return {"spectral_radius": _finite(certificate.spectral_radius),
             "max_singular_value": _finite(certificate.max_singular_value),
-            "robust": None, "plants": certificate.plants, "method": f"{certificate.method} (local, Jacobian)",
-            "gain_range": list(certificate.gain_range), "condition_number": _finite(certificate.condition_number),
-            "statement": certificate.statement}
+            "robust": certificate.robust, "plants": certificate.plants,
+            "method": certificate.convergence.method, "statement": certificate.statement}
 
 
 def _finite(value):

@@ -678,6 +678,11 @@ def _short_matrix(value) -> str:
     return np.array2string(array, precision=4, suppress_small=True)
 
 
+def _prediction_label(law) -> str:
+    """What the predicted error norms come from: the lifted model, or the non-linear design model."""
+    return "design-model prediction (non-linear)" if getattr(law, "nonlinear", False) else "lifted-model prediction"
+
+
 def _verification_section(design, certificate, run: Verification, figures, index: int) -> dict:
     h, a = run.history, run.assessment
     trials = np.arange(len(h.trials))
@@ -689,7 +694,7 @@ def _verification_section(design, certificate, run: Verification, figures, index
     last = len(h.trials) - 1
     figs = [
         {"title": "Error norm per trial", "svg": figures.error_norm_figure(
-            {"simulated": h.error_norm, "lifted-model prediction": a.predicted_error_norm}, rate=rate,
+            {"simulated": h.error_norm, _prediction_label(design.law): a.predicted_error_norm}, rate=rate,
             rate_label="spectral radius"),
          "caption": "2-norm of the trial error (log scale) beside the geometric decay at the spectral radius."},
         {"title": "Reference and output", "svg": figures.tracking_figure(
@@ -721,7 +726,7 @@ def _verification_section(design, certificate, run: Verification, figures, index
     paragraphs = [
         f"{last} learning trials on the {run.label}. Error 2-norm {h.error_norm[0]:.4g} in trial 0 and "
         f"{h.error_norm[-1]:.4g} in trial {last}; {feedback_text}.",
-        f"Largest deviation of the simulated error norms from the lifted-model prediction: "
+        f"Largest deviation of the simulated error norms from the {_prediction_label(design.law)}: "
         f"{a.prediction_deviation:.3g} of the trial-0 norm; predicted limit error norm "
         f"{a.limit_error_norm:.4g}.",
     ]
