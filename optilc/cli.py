@@ -71,7 +71,13 @@ def _validate(args) -> int:
     if loaded.plant.kind == "planar_manipulator":
         return _validate_robot(args, loaded)
     built = design.build(loaded)
-    _say(f"optilc: {args.spec} is a valid spec ({loaded.name}: {built.law.name} learning, "
+    names = [built.law.name]
+    for index, learning in enumerate(loaded.compare or ()):
+        law, _ = design.law_of(learning, spec=loaded, loop=built.loop, plant_set=built.plant_set, t=built.t,
+                               reference=built.reference, variables=dict(loaded.task.variables),
+                               disturbances=built.disturbances, path=f"compare[{index}]")
+        names.append(law.name)
+    _say(f"optilc: {args.spec} is a valid spec ({loaded.name}: {', '.join(names)} learning, "
          f"{loaded.task.samples} samples, {loaded.verify.trials} trials)")
     return EXIT_OK
 

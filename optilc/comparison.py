@@ -77,7 +77,8 @@ def compare_laws(built, *, primary_certificate, primary_history, progress=lambda
     for index, learning in enumerate(spec.compare or ()):
         path = f"compare[{index}]"
         law, synthesis = law_of(learning, spec=spec, loop=built.loop, plant_set=built.plant_set, t=built.t,
-                                reference=built.reference, variables=dict(spec.task.variables), path=path)
+                                reference=built.reference, variables=dict(spec.task.variables),
+                                disturbances=built.disturbances, path=path)
         problem = ilc.LearningProblem(loop=built.loop, samples=built.t.size, reference=built.reference,
                                       disturbances=built.disturbances)
         certificate = scheme_certificate(law, problem)

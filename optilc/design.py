@@ -162,9 +162,13 @@ def law_of(learning, *, spec, loop: TwoDofLoop, plant_set, t: np.ndarray, refere
                             variables=variables)
         _check_law(law, loop, samples, reference=reference, disturbances=disturbances)
     except SpecError as error:
-        if path == "learning" or not (error.path or "").startswith("learning"):
+        if path == "learning":
             raise
-        raise SpecError(error.message, path=path + error.path[len("learning"):]) from None
+        if (error.path or "").startswith("learning"):
+            raise SpecError(error.message, path=path + error.path[len("learning"):]) from None
+        if error.path is None and error.message.startswith("learning."):  # the path is in the message
+            raise SpecError(path + error.message[len("learning"):]) from None
+        raise
     return law, synthesis
 
 

@@ -9,6 +9,7 @@ for the design equal ``2 / g_h`` recomputed from the dense trial Jacobian; summa
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -143,3 +144,23 @@ def test_newton_as_the_primary_law(beta):
         ratios = history.error_norm[1:] / history.error_norm[:-1]
         assert np.all(np.abs(ratios[1:] - 0.5) < 0.05), ratios
 
+
+
+@pytest.mark.parametrize("entry, match", [
+    ("  - {law: lifted, A: [[1.0, 0.0], [0.0, 1.0]]}", r"compare\[0\]\.A: expected shape \(59, 59\)"),
+    ("  - {law: fir, taps_before: 3, taps_after: 3, frequencies: 8}", r"compare\[0\]\.frequencies: expected a number >= 16"),
+])
+def test_validate_builds_the_compared_laws(tmp_path, entry, match):
+    """`optilc validate` builds every compared law, so its errors carry compare[i] paths (exit 2)."""
+    spec = tmp_path / "bad.yaml"
+    spec.write_text(BASE.replace("  - {law: newton, beta: 1.0}", entry))
+    result = subprocess.run([sys.executable, "-m", "optilc.cli", "validate", str(spec)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert re.search(match, result.stderr), result.stderr
+
+
+def test_validate_lists_every_law():
+    result = subprocess.run([sys.executable, "-m", "optilc.cli", "validate", str(DESIGN)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0 and "p_type, newton learning" in result.stderr
