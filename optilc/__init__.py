@@ -18,14 +18,14 @@ from .laws import (LearningLaw, LiftedMatrix, LinearLearning, NewtonIlc, Previou
                    ZeroPhaseLowPass)
 from .lifted import LiftedSystem, lift, markov_parameters
 from .nonlinear import GainBounds, NewtonCertificate, TrialMap, gain_bounds, newton_certificate
-from .plants import LinearPlant
+from .plants import LinearPlant, OdePlant
 from .prefilter import DiscretePrefilter, LeadLagPrefilter
-from .sim import TrialRecord, TwoDofLoop
+from .sim import Actuator, TrialRecord, TwoDofLoop
 
 __all__ = [
-    "Assessment", "Certificate", "Convergence", "DimensionError", "DiscretePrefilter", "Disturbances", "EtaRange",
+    "Actuator", "Assessment", "Certificate", "Convergence", "DimensionError", "DiscretePrefilter", "Disturbances", "EtaRange",
     "GainBounds", "History", "InfeasibleDesign", "LeadLagPrefilter", "LearningLaw", "LearningProblem", "LiftedMatrix", "LiftedSystem",
-    "LinearLearning", "LinearPlant", "NewtonCertificate", "NewtonIlc", "OptilcError", "PType", "PreviousFeedback", "QFilter",
+    "LinearLearning", "LinearPlant", "NewtonCertificate", "NewtonIlc", "OdePlant", "OptilcError", "PType", "PreviousFeedback", "QFilter",
     "SolverFailure", "SpecError", "TrialMap", "TrialRecord", "TwoDofLoop", "ZeroPhaseLowPass", "__version__",
     "assess", "certify", "condition_number", "convergence", "deadbeat_gain", "eta_range", "gain_bounds",
     "fixed_point", "lift", "markov_parameters", "newton_certificate", "run",

@@ -86,8 +86,8 @@ class Actuator:
         for name in ("lower", "upper", "rate"):
             value = getattr(self, name)
             if value is not None and value.size not in (1, nu):
-                raise DimensionError(f"actuator.{name}: expected 1 or {nu} values (one per plant input), "
-                                     f"got {value.size}")
+                expected = "1 value (the plant has one input)" if nu == 1 else f"1 or {nu} values (one per plant input)"
+                raise DimensionError(f"actuator.{name}: expected {expected}, got {value.size}")
 
     def apply(self, command, previous, dt: float):
         """CasADi expressions ``(applied input, new rate-limiter state)`` for one sample.

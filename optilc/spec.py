@@ -237,7 +237,7 @@ def _text_or_number(value: Any) -> str:
 def _expressions(value: Any) -> dict[str, str]:
     if not isinstance(value, dict) or not value:
         raise PydanticCustomError("expressions", "expected a mapping of names to expressions (text), "
-                                  "e.g. {{x: \"v\", v: \"-k*x + u\"}}, got {value!r}", {"value": value})
+                                  "one entry per state such as  x: \"v\"  and  v: \"-c*x + u\", got {value}", {"value": repr(value)})
     return {str(key): _text_or_number(item) for key, item in value.items()}
 
 
@@ -245,7 +245,7 @@ def _names_list(value: Any) -> tuple[str, ...]:
     if isinstance(value, str):
         value = [value]
     if not isinstance(value, (list, tuple)) or not value or not all(isinstance(v, str) for v in value):
-        raise PydanticCustomError("names", "expected a list of names, e.g. [u], got {value!r}", {"value": value})
+        raise PydanticCustomError("names", "expected a list of names, e.g. [u], got {value}", {"value": repr(value)})
     return tuple(value)
 
 
@@ -319,7 +319,7 @@ class DisturbanceSpec(SpecModel):
 
 def _variables(value: Any) -> dict[str, float]:
     if not isinstance(value, dict):
-        raise PydanticCustomError("variables", "expected a mapping of variable names to numbers, e.g. {{mass: 1.0}}")
+        raise PydanticCustomError("variables", "expected a mapping of variable names to numbers, such as  mass: 1.0")
     out = {}
     for name, number in value.items():
         if not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name) or name in ("t", "k") \

@@ -197,7 +197,10 @@ def test_actuator_from_spec_with_ode_plant_and_learning_under_saturation():
     (ODE_SPEC.replace('x2: "-a0*x1 - a1*x2 + u"', 'x2: "-a0*x1 - a1*x2 + u + __import__"'),
      r"plant\.states\.x2"),
     (ODE_SPEC.replace("outputs: {y: x1}", "outputs: {y: x7}"), r"plant\.outputs\.y: .*unknown name 'x7'"),
-    (ODE_SPEC.replace("states: {x1: x2, ", "states: [x1, x2]\n  rhs: {"), r"plant"),
+    (ODE_SPEC.replace('states: {x1: x2, x2: "-a0*x1 - a1*x2 + u"}', "states: [x1, x2]"),
+     r"plant\.states: expected a mapping of names to expressions \(text\), one entry per state .*got \['x1', 'x2'\]"),
+    (ODE_SPEC.replace("inputs: [u]", "inputs: []"), r"plant\.inputs: expected a list of names, e\.g\. \[u\], got \[\]"),
+    (ODE_SPEC.replace("substeps: 20", "substeps: 20\n  method: zoh"), r"plant\.method: unknown key"),
     (ODE_SPEC.replace("substeps: 20", "integrator: euler"), r"plant\.integrator: expected one of 'rk4' or 'cvodes'"),
     (ODE_SPEC.replace("substeps: 20", "substeps: 20\n  domain: discrete\n  integrator: cvodes"),
      r"plant\.integrator: the cvodes integrator integrates continuous plants"),
@@ -206,7 +209,7 @@ def test_actuator_from_spec_with_ode_plant_and_learning_under_saturation():
     (ODE_SPEC.replace("verify: {trials: 6}", "actuator: {rate: -1}\nverify: {trials: 6}"),
      r"actuator\.rate: expected a positive rate limit"),
     (ODE_SPEC.replace("verify: {trials: 6}", "actuator: {lower: [0, 1]}\nverify: {trials: 6}"),
-     r"actuator\.lower: expected 1 or 1 values"),
+     r"actuator\.lower: expected 1 value \(the plant has one input\), got 2"),
     (ODE_SPEC.replace("verify: {trials: 6}", "actuator: {lowr: 0}\nverify: {trials: 6}"),
      r"actuator\.lowr: unknown key; did you mean 'lower'"),
     (ODE_SPEC.replace("verify: {trials: 6}", "uncertainty: {kind: multiplicative, sigma_m: 0.1}\nverify: {trials: 6}"),
@@ -218,7 +221,7 @@ def test_spec_error_paths(text, match):
 
 
 def test_actuator_dimension_check_and_feedthrough():
-    with pytest.raises(DimensionError, match=r"actuator\.upper: expected 1 or 1 values"):
+    with pytest.raises(DimensionError, match=r"actuator\.upper: expected 1 value \(the plant has one input\), got 2"):
         lti_loop(Actuator(upper=[1.0, 2.0]))
     plant = from_state_space([[-1.0]], [[1.0]], [[1.0]], [[0.5]], dt=0.1, continuous=True)
     with pytest.raises(SpecError, match=r"actuator: an actuator with limits needs a strictly proper plant"):
