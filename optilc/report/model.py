@@ -678,6 +678,18 @@ def _short_matrix(value) -> str:
     return np.array2string(array, precision=4, suppress_small=True)
 
 
+def _input_curves(design, h, last: int) -> dict:
+    """The last trial's input signals for the inputs figure, by loop structure."""
+    record = h.trials[-1]
+    if design.loop.structure == "prefilter":
+        return {f"rho, set-point correction (trial {last})": record.u_ff,
+                f"plant input u = K (s - y) (trial {last})": record.u_fb}
+    curves = {f"u_ff (trial {last})": record.u_ff, f"u_fb (trial {last})": record.u_fb}
+    if design.loop.actuator is not None and record.u_applied is not None:
+        curves[f"applied by the actuator (trial {last})"] = record.u_applied
+    return curves
+
+
 def _prediction_label(law) -> str:
     """What the predicted error norms come from: the lifted model, or the non-linear design model."""
     return "design-model prediction (non-linear)" if getattr(law, "nonlinear", False) else "lifted-model prediction"
@@ -700,13 +712,11 @@ def _verification_section(design, certificate, run: Verification, figures, index
         {"title": "Reference and output", "svg": figures.tracking_figure(
             h.t, h.reference, {"trial 0": h.trials[0].y, f"trial {last}": h.trials[-1].y}),
          "caption": "Reference (dashed) and plant output in the first and the last trial."},
-        {"title": "Inputs of the last trial", "svg": figures.inputs_figure(
-            h.t, {f"u_ff (trial {last})": h.trials[-1].u_ff, f"u_fb (trial {last})": h.trials[-1].u_fb}
-            if design.loop.structure != "prefilter" else
-            {f"rho, set-point correction (trial {last})": h.trials[-1].u_ff,
-             f"plant input u = K (s - y) (trial {last})": h.trials[-1].u_fb}),
-         "caption": "Learned feed-forward and remaining feedback input." if design.loop.structure != "prefilter"
-         else "Learned set-point correction rho and the plant input K makes of it."},
+        {"title": "Inputs of the last trial", "svg": figures.inputs_figure(h.t, _input_curves(design, h, last)),
+         "caption": ("Learned feed-forward and remaining feedback input." if design.loop.structure != "prefilter"
+                     else "Learned set-point correction rho and the plant input K makes of it.")
+         + (" With actuator limits, the input the actuator applied to the plant is drawn too."
+            if design.loop.actuator is not None and design.loop.structure != "prefilter" else "")},
     ]
     active = _active_constraints(h)
     tables_extra = []
