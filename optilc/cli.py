@@ -147,6 +147,7 @@ def _design(args) -> int:
         progress(f"identification: estimated delay {identified.estimate.delay} (true {identified.true_delay}), "
                  f"{identified.coverage:.0%} of the true Markov parameters inside their intervals")
     bounds = _gain_bounds(built, runs[0].history, progress)
+    along = _trajectory_iterations(built, problem, runs[0].history, progress)
     schemes = None
     if loaded.compare:
         from .comparison import compare_laws
@@ -154,7 +155,8 @@ def _design(args) -> int:
         schemes = compare_laws(built, primary_certificate=certificate, primary_history=runs[0].history,
                                progress=progress)
     model = report.build(built, certificate, runs, generalisation=studies, drawn=drawn, noise=noise,
-                         delay_study=delays, identification=identified, schemes=schemes, gain_bounds=bounds)
+                         delay_study=delays, identification=identified, schemes=schemes, gain_bounds=bounds,
+                         trajectory_iterations=along)
     written = report.write(model, out_dir, force=args.force)
     progress(f"wrote {', '.join(str(p) for p in written)} in {time.perf_counter() - started:.2f} s")
     return EXIT_OK
@@ -214,6 +216,22 @@ def _gain_bounds(built, history, progress):
         progress(f"gain bounds: g(t) in [{bounds.g_low:.4g}, {bounds.g_high:.4g}] along {bounds.trials} trials"
                  + ("" if bounds.eta_range.empty else f": P-type admissible for 0 < eta < {bounds.eta_range.high:.4g}"))
     return bounds
+
+
+def _trajectory_iterations(built, problem, history, progress):
+    """A linear law's iteration linearised along the design-model trials of a non-linear loop."""
+    if not (hasattr(built.loop.plant, "linearise") or built.loop.actuator is not None) or \
+            getattr(built.law, "nonlinear", False) or built.law.name == "parameterised":
+        return None
+    from .nonlinear import trajectory_iterations
+
+    along = trajectory_iterations(built.law, problem, history)
+    if along is not None:
+        progress(f"along the trials: spectral radius {along.spectral_radius.min():.4g} .. "
+                 f"{along.spectral_radius.max():.4g}, max singular value {along.max_singular_value.min():.4g} .. "
+                 f"{along.max_singular_value.max():.4g} (trial Jacobians at trials "
+                 f"{', '.join(map(str, along.trials))})")
+    return along
 
 
 def _drawn_plants(built, progress) -> tuple:

@@ -164,3 +164,59 @@ def test_validate_lists_every_law():
     result = subprocess.run([sys.executable, "-m", "optilc.cli", "validate", str(DESIGN)],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0 and "p_type, newton learning" in result.stderr
+
+
+def test_trajectory_iterations_along_the_tank_trials(tank):
+    """rho and ||I - J_k A|| at trial 0 from a finite-difference Jacobian of loop.simulate (not AD)."""
+    from optilc.nonlinear import trajectory_iterations
+
+    built, (p_type, _) = tank
+    problem = ilc.LearningProblem(loop=built.loop, samples=built.t.size, reference=built.reference,
+                                  disturbances=built.disturbances)
+    along = trajectory_iterations(built.law, problem, p_type.history)
+    assert along.trials == (0, 2, 4, 6, 8, 10)
+    u0 = p_type.history.trials[0].u_ff
+    N, step = built.t.size, 1e-4  # % of valve opening; central differences (forward on the limit u = 0)
+    J = np.empty((N, N))
+    for j in range(N):
+        plus, minus = u0.copy(), u0.copy()
+        plus[j] += step
+        minus[j] = max(minus[j] - step, 0.0)  # stay inside the valve's lower limit 0 (one-sided there)
+        width = plus[j] - minus[j]
+        J[:, j] = (built.loop.simulate(plus, built.reference).y[:, 0] - built.loop.simulate(minus, built.reference).y[:, 0]) / width
+    window = J[1:, :N - 1]  # delay 1
+    M = np.eye(N - 1) - 20.0 * window
+    assert abs(np.linalg.norm(M, 2) - along.max_singular_value[0]) < 1e-4
+    assert abs(np.max(np.abs(np.diag(M))) - along.spectral_radius[0]) < 1e-4  # triangular M
+    # As the valve opens its gain falls, and the local rate worsens along the trials (0.670 -> 0.860).
+    assert np.all(np.diff(along.spectral_radius) > 0) and along.spectral_radius[-1] < 1
+    assert np.all(along.max_singular_value < 1)
+
+
+@pytest.mark.parametrize("learning", ["{law: p_type, eta: 2}", "{law: q_filter, gp: 2, q_filter: {cutoff: 0.3}}"])
+def test_trajectory_iterations_of_an_lti_ode_equal_the_certificate(learning):
+    """For an LTI plant written as an ode, J_k = H at every trial: the numbers are the certificate's."""
+    from optilc.nonlinear import trajectory_iterations
+
+    text = f"""
+name: lti-ode
+plant:
+  kind: ode
+  states: {{x1: x2, x2: "-2*x1 - 3*x2 + u"}}
+  inputs: [u]
+  outputs: {{y: x1}}
+  dt: 0.1
+  substeps: 5
+feedback: {{kind: transfer_function, num: [2.0, -1.8], den: [1, -1]}}
+task: {{samples: 40, reference: "1 - exp(-0.5*t)"}}
+learning: {learning}
+verify: {{trials: 3}}
+"""
+    built = build(loads(text))
+    problem = ilc.LearningProblem(loop=built.loop, samples=40, reference=built.reference,
+                                  disturbances=built.disturbances)
+    history = ilc.run(built.loop, built.law, reference=built.reference, trials=3)
+    along = trajectory_iterations(built.law, problem, history)
+    certificate = certify(built.law, problem)
+    np.testing.assert_allclose(along.spectral_radius, certificate.spectral_radius, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(along.max_singular_value, certificate.max_singular_value, rtol=0, atol=1e-9)

@@ -54,7 +54,7 @@ class Verification:
 
 def build(design, certificate, runs: list[Verification], *, date: str | None = None,
           generalisation: tuple = (), drawn: tuple = (), noise=None, delay_study=None,
-          identification=None, schemes=None, gain_bounds=None) -> ReportModel:
+          identification=None, schemes=None, gain_bounds=None, trajectory_iterations=None) -> ReportModel:
     """Assemble the report of one design.
 
     Parameters
@@ -82,6 +82,9 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
     gain_bounds : GainBounds or None
         Instantaneous-gain bounds along the design-model trials of a non-linear loop
         (:func:`optilc.nonlinear.gain_bounds`).
+    trajectory_iterations : TrajectoryIterations or None
+        The linear law's iteration linearised along those trials
+        (:func:`optilc.nonlinear.trajectory_iterations`).
     """
     spec = design.spec
     date = date or _datetime.datetime.now(_datetime.timezone.utc).isoformat(timespec="seconds")
@@ -130,7 +133,14 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         from .nonlinear_section import gain_bounds_section, gain_bounds_summary
 
         summary["design"]["gain_bounds"] = plain(gain_bounds_summary(gain_bounds, design.law))
-        sections.insert(2, gain_bounds_section(gain_bounds, design.law, figures, _section))
+        sections.insert(2, gain_bounds_section(gain_bounds, design.law, figures, _section,
+                                               along=trajectory_iterations))
+    if trajectory_iterations is not None:
+        summary["design"]["trajectory_iterations"] = plain({
+            "trials": list(trajectory_iterations.trials),
+            "spectral_radius": trajectory_iterations.spectral_radius,
+            "max_singular_value": trajectory_iterations.max_singular_value,
+            "statement": trajectory_iterations.statement})
     if schemes:
         from .comparison_section import comparison_section, schemes_summary
 

@@ -20,8 +20,11 @@ def gain_bounds_summary(bounds, law) -> dict:
             "statement": bounds.statement}
 
 
-def gain_bounds_section(bounds, law, figures, section) -> dict:
-    """Section "Non-linear gain bounds": g(t) along the visited trials and what it admits."""
+def gain_bounds_section(bounds, law, figures, section, *, along=None) -> dict:
+    """Section "Non-linear gain bounds": g(t) along the visited trials and what it admits.
+
+    ``along`` (TrajectoryIterations or None) adds the law's iteration linearised at those trials.
+    """
     data = gain_bounds_summary(bounds, law)
     rows = [["trajectories evaluated", str(bounds.trials)], ["delay m", str(bounds.delay)]]
     if bounds.g_low is not None:
@@ -40,6 +43,12 @@ def gain_bounds_section(bounds, law, figures, section) -> dict:
                      "svg": figures.gain_trace_figure(curves, low=bounds.g_low, high=bounds.g_high),
                      "caption": f"g(t) = dy(t+{bounds.delay})/du_ff(t) from CasADi Jacobians of the loop step, "
                                 "along each simulated design-model trial."})
-    return section("gain-bounds", "Non-linear gain bounds", paragraphs=[bounds.statement],
-                   tables=[{"caption": "Instantaneous gain", "columns": ["quantity", "value"], "rows": rows}],
-                   figures=figs)
+    tables = [{"caption": "Instantaneous gain", "columns": ["quantity", "value"], "rows": rows}]
+    paragraphs = [bounds.statement]
+    if along is not None:
+        paragraphs.append(along.statement)
+        tables.append({"caption": "The law's iteration linearised along the trials (trial Jacobians)",
+                       "columns": ["trial", "spectral radius", "max singular value"],
+                       "rows": [[k, f"{r:.4g}", f"{s_:.4g}"] for k, r, s_ in
+                                zip(along.trials, along.spectral_radius, along.max_singular_value)]})
+    return section("gain-bounds", "Non-linear gain bounds", paragraphs=paragraphs, tables=tables, figures=figs)
