@@ -634,10 +634,10 @@ def _linearisation_caveats(certificate: Certificate, loop) -> Certificate:
     import dataclasses
 
     notes = []
-    if hasattr(loop.plant, "linearise") and certificate.convergence.method.startswith("local Jacobian"):
+    if loop.nonlinear_plant and certificate.convergence.method.startswith("local Jacobian"):
         notes.append("The plant is non-linear: the analysis below uses the exact Jacobian of its trial map "
                      "at trial 0; the trials run the non-linear plant.")
-    elif hasattr(loop.plant, "linearise"):
+    elif loop.nonlinear_plant:
         notes.append("The plant is non-linear: this certificate is for its linearisation at the initial "
                      "state with zero input (exact Jacobians of the one-sample map), a local result; "
                      "the trials run the non-linear plant.")
@@ -855,8 +855,11 @@ def assess(history, law, problem) -> Assessment:
     else:
         linear = law.linear_model(problem)
         predicted, limit = _predict_dense(lifted, linear, inside0.reshape(-1), len(history.trials))
-    predicted = np.hypot(before, predicted)
-    limit = float(np.hypot(before, limit))
+    return _assessment(history, np.hypot(before, predicted), float(np.hypot(before, limit)))
+
+
+def _assessment(history, predicted: np.ndarray, limit: float) -> Assessment:
+    """The simulated trials of ``history`` against the ``predicted`` error norms and limit."""
     simulated = history.error_norm
     with np.errstate(divide="ignore", invalid="ignore"):
         ratios = simulated[1:] / simulated[:-1]
@@ -888,15 +891,7 @@ def _assess_on_design_model(history, law, problem) -> Assessment:
     quiet = None if problem.disturbances is None else Disturbances(output=problem.disturbances.output,
                                                                    input=problem.disturbances.input)
     model = run(problem.loop, law, reference=problem.reference, trials=len(history.trials) - 1, disturbances=quiet)
-    predicted, simulated = model.error_norm, history.error_norm
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratios = simulated[1:] / simulated[:-1]
-    feedback = history.feedback_norm
-    return Assessment(
-        predicted_error_norm=predicted, simulated_error_norm=simulated, ratios=ratios,
-        prediction_deviation=float(np.max(np.abs(simulated - predicted)) / max(simulated[0], 1e-300)),
-        limit_error_norm=float("nan"),
-        feedback_reduction=float(feedback[-1] / feedback[0]) if feedback[0] > 0 else float("nan"))
+    return _assessment(history, model.error_norm, float("nan"))
 
 
 def _predict_dense(lifted, linear, inside0, count):

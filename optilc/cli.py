@@ -201,7 +201,7 @@ def _synthesis_line(result) -> str:
 
 def _gain_bounds(built, history, progress):
     """[SA] 5.4.2 gain bounds along the design-model trials of a non-linear loop (None for LTI loops)."""
-    if not (hasattr(built.loop.plant, "linearise") or built.loop.actuator is not None):
+    if not built.loop.nonlinear:
         return None
     from .nonlinear import gain_bounds
 
@@ -220,8 +220,7 @@ def _gain_bounds(built, history, progress):
 
 def _trajectory_iterations(built, problem, history, progress):
     """A linear law's iteration linearised along the design-model trials of a non-linear loop."""
-    if not (hasattr(built.loop.plant, "linearise") or built.loop.actuator is not None) or \
-            getattr(built.law, "nonlinear", False) or built.law.name == "parameterised":
+    if not built.loop.nonlinear or getattr(built.law, "nonlinear", False) or built.law.name == "parameterised":
         return None
     from .nonlinear import trajectory_iterations
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Scheme", "compare_laws", "scheme_certificate"]
+__all__ = ["Scheme", "compare_laws", "trials_to_reach"]
 
 
 @dataclass(frozen=True)
@@ -44,13 +44,6 @@ class Scheme:
     synthesis: object | None = None
 
 
-def scheme_certificate(law, problem):
-    """The law's certificate on the design model: lifted linear, or local Jacobian for Newton ILC."""
-    from .analysis import certify
-
-    return certify(law, problem)
-
-
 def compare_laws(built, *, primary_certificate, primary_history, progress=lambda message: None) -> tuple[Scheme, ...]:
     """Run every law of ``spec.compare`` on the design loop, after the primary law.
 
@@ -69,6 +62,7 @@ def compare_laws(built, *, primary_certificate, primary_history, progress=lambda
         The primary law first, then the ``compare`` entries in order.
     """
     from . import ilc
+    from .analysis import certify
     from .design import law_of
 
     spec = built.spec
@@ -81,7 +75,7 @@ def compare_laws(built, *, primary_certificate, primary_history, progress=lambda
                                 disturbances=built.disturbances, path=path)
         problem = ilc.LearningProblem(loop=built.loop, samples=built.t.size, reference=built.reference,
                                       disturbances=built.disturbances)
-        certificate = scheme_certificate(law, problem)
+        certificate = certify(law, problem)
         history = ilc.run(built.loop, law, reference=built.reference, trials=built.trials,
                           disturbances=built.disturbances)
         progress(f"compare {learning.law}: error 2-norm {history.error_norm[0]:.4g} -> "

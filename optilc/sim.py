@@ -246,6 +246,16 @@ class TwoDofLoop:
         return self.plant.dt
 
     @property
+    def nonlinear_plant(self) -> bool:
+        """True when the plant is non-linear (an ode plant: its analysis uses a linearisation)."""
+        return hasattr(self.plant, "linearise")
+
+    @property
+    def nonlinear(self) -> bool:
+        """True when the loop is non-linear: a non-linear plant, or actuator limits."""
+        return self.nonlinear_plant or self.actuator is not None
+
+    @property
     def nu(self) -> int:
         return self.plant.nu
 

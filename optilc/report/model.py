@@ -122,7 +122,7 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
     if noise is not None and hasattr(noise, "prediction"):
         summary["verification"]["noise"] = plain(study_sections.monte_carlo_summary(noise))
         sections.append(study_sections.monte_carlo_section(
-            noise, figures, spec, linearised=hasattr(design.loop.plant, "linearise")))
+            noise, figures, spec, linearised=design.loop.nonlinear_plant))
     elif noise is not None:
         summary["verification"]["noise"] = plain({
             "runs": noise.runs, "measured_rms_mean": noise.measured_rms_mean, "measured_rms_low": noise.measured_rms_low,
@@ -307,7 +307,7 @@ def _design_section(design) -> dict:
         ["actual plant", design.actual_loop.plant.description if design.actual_loop else "none (design model only)"],
     ]
     paragraphs = [spec.description] if spec.description else []
-    if hasattr(loop.plant, "linearise"):
+    if loop.nonlinear_plant:
         paragraphs.append(_ode_plant_text(loop.plant))
     return _section("design", "Design", paragraphs=paragraphs,
                     tables=[{"caption": "What was designed", "columns": ["item", "value"], "rows": rows}])
