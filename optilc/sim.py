@@ -75,9 +75,11 @@ class Actuator:
                 object.__setattr__(self, name, array)
         if self.rate is not None and np.any(self.rate <= 0):
             raise SpecError(f"expected a positive rate limit, got {self.rate.tolist()}", path="actuator.rate")
-        if self.lower is not None and self.upper is not None and np.any(
-                np.broadcast_to(self.lower, np.broadcast_shapes(self.lower.shape, self.upper.shape))
-                >= np.broadcast_to(self.upper, np.broadcast_shapes(self.lower.shape, self.upper.shape))):
+        if self.lower is not None and self.upper is not None and 1 not in (self.lower.size, self.upper.size) \
+                and self.lower.size != self.upper.size:
+            raise SpecError(f"expected lower and upper of the same length (or one value), got "
+                            f"{self.lower.size} and {self.upper.size} values", path="actuator")
+        if self.lower is not None and self.upper is not None and np.any(self.lower >= self.upper):
             raise SpecError(f"expected lower < upper, got lower {self.lower.tolist()} and upper "
                             f"{self.upper.tolist()}", path="actuator")
 

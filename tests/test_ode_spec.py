@@ -206,6 +206,8 @@ def test_actuator_from_spec_with_ode_plant_and_learning_under_saturation():
      r"plant\.integrator: the cvodes integrator integrates continuous plants"),
     (ODE_SPEC.replace("verify: {trials: 6}", "actuator: {lower: 2, upper: 1}\nverify: {trials: 6}"),
      r"actuator: expected lower < upper"),
+    (ODE_SPEC.replace("verify: {trials: 6}", "actuator: {lower: [0, 1, 2], upper: [3, 4]}\nverify: {trials: 6}"),
+     r"actuator: expected lower and upper of the same length \(or one value\), got 3 and 2 values"),
     (ODE_SPEC.replace("verify: {trials: 6}", "actuator: {rate: -1}\nverify: {trials: 6}"),
      r"actuator\.rate: expected a positive rate limit"),
     (ODE_SPEC.replace("verify: {trials: 6}", "actuator: {lower: [0, 1]}\nverify: {trials: 6}"),
