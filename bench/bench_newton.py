@@ -17,12 +17,12 @@ import timeit
 
 import numpy as np
 
-from optilc.ilc import LearningProblem
 from optilc.laws.newton import NewtonIlc
-from optilc.nonlinear import TrialMap
-from optilc.plants.linear import from_transfer_function
-from optilc.plants.ode import OdePlant
-from optilc.sim import TwoDofLoop
+from optilc.models.linear import from_transfer_function
+from optilc.models.ode import OdePlant
+from optilc.simulation.experiment import LearningProblem
+from optilc.simulation.loop import TwoDofLoop
+from optilc.simulation.trial_map import TrialMap
 
 DT = 0.5  # s
 

@@ -17,7 +17,7 @@ import timeit
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from optilc.plants.ode import OdePlant
+from optilc.models.ode import OdePlant
 
 PARAMETERS = {"g": 9.81, "l": 0.5, "m": 0.2, "c": 1.0}  # m/s^2, m, kg, 1/s
 DT = 0.01  # s

@@ -20,7 +20,9 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from optilc import robot, spec
+from optilc import spec
+from optilc.design import robot as robot_design
+from optilc.simulation import robot
 
 DESIGN = Path(__file__).resolve().parents[1] / "designs" / "robot_ailc_3dof.yaml"
 SCIPY_SECONDS = 1.0
@@ -48,7 +50,7 @@ def scipy_trial(built, law, samples: int):
 
 
 def main() -> None:
-    built = robot.build(spec.load(DESIGN))
+    built = robot_design.build(spec.load(DESIGN))
     law = built.laws[0]
     N, n = built.trajectory.samples, built.plant.n
     print(f"{'substeps':>8} {'build [s]':>10} {'casadi trial [s]':>17} {'scipy loop, whole trial [s]':>28} "

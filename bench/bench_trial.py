@@ -13,7 +13,7 @@ import timeit
 import numpy as np
 
 from optilc import TwoDofLoop
-from optilc.plants.linear import from_roots, from_transfer_function
+from optilc.models.linear import from_roots, from_transfer_function
 
 
 def python_loop(loop, u_ff, r):

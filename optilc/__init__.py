@@ -1,32 +1,66 @@
 """optilc: optimisation-based iterative learning control design.
 
-The public API, re-exported here (DESIGN.md data flow)::
+The public API, re-exported here (DESIGN.md data flow; docs/architecture.md for the layers)::
 
-    spec.load -> design.build -> lift / certify -> run -> assess -> report.build / report.write
+    spec.load -> design.build -> lift / certify -> run -> assess -> review -> report.build / report.write
 
 Heavy libraries (python-control, CasADi, matplotlib) are imported where they are needed, so
 ``import optilc`` stays cheap.
 """
 
-__version__ = "0.1.0"
+from optilc import _deprecated
+from optilc._version import __version__
+from optilc.analysis.certificate import Certificate, certify
+from optilc.analysis.convergence import (
+    Convergence,
+    EtaRange,
+    condition_number,
+    convergence,
+    deadbeat_gain,
+    eta_range,
+    fixed_point,
+)
+from optilc.analysis.gain_bounds import GainBounds, gain_bounds
+from optilc.analysis.newton import NewtonCertificate, newton_certificate
+from optilc.analysis.noise import NoiseCovariance, noise_covariance
+from optilc.errors import DimensionError, InfeasibleDesign, OptilcError, SolverFailure, SpecError
+from optilc.laws import (
+    LearningLaw,
+    LiftedMatrix,
+    LinearLearning,
+    NewtonIlc,
+    NormOptimal,
+    PreviousFeedback,
+    PType,
+    QFilter,
+    ZeroPhaseLowPass,
+)
+from optilc.models.lifted import LiftedSystem, lift, markov_parameters
+from optilc.models.prefilter import DiscretePrefilter, LeadLagPrefilter
+from optilc.plants import LinearPlant, OdePlant, PlanarManipulator
+from optilc.simulation.actuator import Actuator
+from optilc.simulation.experiment import Disturbances, History, run
+from optilc.simulation.loop import TrialRecord, TwoDofLoop
+from optilc.simulation.problem import LearningProblem
+from optilc.simulation.trial_map import TrialMap
+from optilc.studies.assessment import Assessment, assess
 
-from .analysis import (Assessment, Certificate, Convergence, EtaRange, assess, certify,
-                       condition_number, convergence, deadbeat_gain, eta_range, fixed_point)
-from .errors import DimensionError, InfeasibleDesign, OptilcError, SolverFailure, SpecError
-from .ilc import Disturbances, History, LearningProblem, run
-from .laws import (LearningLaw, LiftedMatrix, LinearLearning, NewtonIlc, PreviousFeedback, PType, QFilter,
-                   ZeroPhaseLowPass)
-from .lifted import LiftedSystem, lift, markov_parameters
-from .nonlinear import GainBounds, NewtonCertificate, TrialMap, gain_bounds, newton_certificate
-from .plants import LinearPlant, OdePlant
-from .prefilter import DiscretePrefilter, LeadLagPrefilter
-from .sim import Actuator, TrialRecord, TwoDofLoop
+_deprecated.install()
 
 __all__ = [
     "Actuator", "Assessment", "Certificate", "Convergence", "DimensionError", "DiscretePrefilter", "Disturbances", "EtaRange",
     "GainBounds", "History", "InfeasibleDesign", "LeadLagPrefilter", "LearningLaw", "LearningProblem", "LiftedMatrix", "LiftedSystem",
-    "LinearLearning", "LinearPlant", "NewtonCertificate", "NewtonIlc", "OdePlant", "OptilcError", "PType", "PreviousFeedback", "QFilter",
+    "LinearLearning", "LinearPlant", "NewtonCertificate", "NewtonIlc", "NoiseCovariance", "NormOptimal", "OdePlant", "OptilcError", "PType", "PlanarManipulator", "PreviousFeedback", "QFilter",
     "SolverFailure", "SpecError", "TrialMap", "TrialRecord", "TwoDofLoop", "ZeroPhaseLowPass", "__version__",
     "assess", "certify", "condition_number", "convergence", "deadbeat_gain", "eta_range", "gain_bounds",
-    "fixed_point", "lift", "markov_parameters", "newton_certificate", "run",
+    "fixed_point", "lift", "markov_parameters", "newton_certificate", "noise_covariance", "run",
 ]
+
+
+def __getattr__(name: str):
+    # optilc.sim, optilc.ilc, ... (the modules before the layered packages) as attributes.
+    if f"{__name__}.{name}" in _deprecated.MOVED_MODULES:
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -13,8 +13,8 @@ import time
 import warnings
 from pathlib import Path
 
-from . import __version__
-from .errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
+from optilc._version import __version__
+from optilc.errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
 
 __all__ = ["main"]
 
@@ -65,7 +65,7 @@ def _say(message: str) -> None:
 
 
 def _validate(args) -> int:
-    from . import design, spec
+    from optilc import design, spec
 
     loaded = spec.load(args.spec)
     if loaded.plant.kind == "planar_manipulator":
@@ -83,7 +83,7 @@ def _validate(args) -> int:
 
 
 def _design(args) -> int:
-    from . import analysis, design, ilc, report, spec
+    from optilc import analysis, design, report, simulation, spec, studies
 
     started = time.perf_counter()
     progress = (lambda message: None) if args.quiet else (lambda message: _say(f"optilc: {message}"))
@@ -97,7 +97,7 @@ def _design(args) -> int:
         built = design.build(loaded)
     for warning in caught:
         progress(f"warning: {warning.message}")
-    problem = ilc.LearningProblem(loop=built.loop, samples=loaded.task.samples, reference=built.reference,
+    problem = simulation.LearningProblem(loop=built.loop, samples=loaded.task.samples, reference=built.reference,
                                   disturbances=built.disturbances)
     if built.synthesis is not None:
         progress(f"synthesis: {_synthesis_line(built.synthesis)}")
@@ -113,10 +113,10 @@ def _design(args) -> int:
     runs = []
     loops = [("design model", None)] + ([("actual plant", built.actual_loop)] if built.actual_loop else [])
     for label, actual in loops:
-        history = ilc.run(built.loop, built.law, reference=built.reference, trials=built.trials,
+        history = simulation.run(built.loop, built.law, reference=built.reference, trials=built.trials,
                           actual=actual, disturbances=built.disturbances,
                           progress=not args.quiet and built.trials > 50)
-        assessment = analysis.assess(history, built.law, problem)
+        assessment = studies.assess(history, built.law, problem)
         runs.append(report.model.Verification(label=label, history=history, assessment=assessment))
         progress(f"{label}: error 2-norm {history.error_norm[0]:.4g} -> {history.error_norm[-1]:.4g} "
                  f"over {built.trials} trials")
@@ -125,14 +125,14 @@ def _design(args) -> int:
     noise = None
     sources = loaded.verify.noise
     if sources.runs > 0 and max(sources.output_std, sources.output_disturbance_std, sources.input_disturbance_std) > 0:
-        from .monte_carlo import monte_carlo_study
+        from optilc.studies.monte_carlo import monte_carlo_study
 
         noise = monte_carlo_study(built, runs=sources.runs)
         progress(f"noise: {noise.runs} Monte Carlo runs, last-trial measured RMS {noise.measured_rms_mean[-1]:.4g} "
                  f"against the predicted stationary {noise.predicted_rms:.4g}")
     delays = None
     if loaded.verify.delay_study is not None:
-        from .delay_study import delay_study_of_design
+        from optilc.studies.delay import delay_study_of_design
 
         delays = delay_study_of_design(built)
         progress("delay study: " + "; ".join(
@@ -141,7 +141,7 @@ def _design(args) -> int:
                f"{c.eta_range_asymptotic.high:.4g})") for c in delays.cases))
     identified = None
     if loaded.verify.identification is not None:
-        from .trial_identification import identification_study
+        from optilc.studies.identification import identification_study
 
         identified = identification_study(built)
         progress(f"identification: estimated delay {identified.estimate.delay} (true {identified.true_delay}), "
@@ -150,7 +150,7 @@ def _design(args) -> int:
     along = _trajectory_iterations(built, problem, runs[0].history, progress)
     schemes = None
     if loaded.compare:
-        from .comparison import compare_laws
+        from optilc.studies.comparison import compare_laws
 
         schemes = compare_laws(built, primary_certificate=certificate, primary_history=runs[0].history,
                                progress=progress)
@@ -163,7 +163,7 @@ def _design(args) -> int:
 
 
 def _validate_robot(args, loaded) -> int:
-    from . import robot
+    from optilc.design import robot
 
     built = robot.build(loaded)
     laws = ", ".join(law.name for law in built.laws)
@@ -174,12 +174,14 @@ def _validate_robot(args, loaded) -> int:
 
 def _design_robot(loaded, out_dir, args, progress, started) -> int:
     """The robot pipeline (plant.kind: planar_manipulator): robot.build -> verify -> compare report."""
-    from . import report, robot
-    from .report import compare
+    from optilc import report
+    from optilc.design import robot
+    from optilc.report import compare
+    from optilc.studies.robot import verify
 
     built = robot.build(loaded)
     progress(f"{built.plant.n}-link arm, {built.trajectory.samples} samples, laws {', '.join(l.name for l in built.laws)}")
-    study = robot.verify(built, progress=progress)
+    study = verify(built, progress=progress)
     if not study.step_check.passed:
         progress(f"warning: halving the integration step changes q by {study.step_check.max_change:.3g} rad "
                  f"(> {study.step_check.tolerance:g}); raise task.substeps")
@@ -203,7 +205,7 @@ def _gain_bounds(built, history, progress):
     """[SA] 5.4.2 gain bounds along the design-model trials of a non-linear loop (None for LTI loops)."""
     if not built.loop.nonlinear:
         return None
-    from .nonlinear import gain_bounds
+    from optilc.analysis.gain_bounds import gain_bounds
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UserWarning)
@@ -222,7 +224,7 @@ def _trajectory_iterations(built, problem, history, progress):
     """A linear law's iteration linearised along the design-model trials of a non-linear loop."""
     if not built.loop.nonlinear or getattr(built.law, "nonlinear", False) or built.law.name == "parameterised":
         return None
-    from .nonlinear import trajectory_iterations
+    from optilc.analysis.trajectory_iterations import trajectory_iterations
 
     along = trajectory_iterations(built.law, problem, history)
     if along is not None:
@@ -235,11 +237,11 @@ def _trajectory_iterations(built, problem, history, progress):
 
 def _drawn_plants(built, progress) -> tuple:
     """Histories of the trials on the plants drawn from the uncertainty set (seeded)."""
-    from . import ilc
+    from optilc import simulation
 
     if built.plant_set is None or not built.plant_set.drawn:
         return ()
-    histories = tuple(ilc.run(built.loop, built.law, reference=built.reference, trials=built.trials,
+    histories = tuple(simulation.run(built.loop, built.law, reference=built.reference, trials=built.trials,
                               actual=loop, disturbances=built.disturbances) for loop in built.plant_set.drawn)
     finals = [h.error_norm[-1] for h in histories]
     progress(f"{len(histories)} plants drawn from the set: final error 2-norm from {min(finals):.4g} to "
@@ -252,7 +254,7 @@ def _generalisation(loaded, built, history, progress) -> tuple:
     study = loaded.verify.generalisation
     if study is None:
         return ()
-    from . import studies
+    from optilc.studies import generalisation as studies
 
     results = studies.generalisation(loaded, history.params[-1]["theta"], scales=study.scales or (),
                                      variables=study.variables)

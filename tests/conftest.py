@@ -14,7 +14,7 @@ DESIGNS = REPO / "designs"
 @pytest.fixture(scope="session")
 def example_plant():
     """G(s) = 1.8 / ((s+1)(s+2)(s+9.5)), zero-order hold at T = 1.5 s."""
-    from optilc.plants.linear import from_roots, from_transfer_function
+    from optilc.models.linear import from_roots, from_transfer_function
 
     return from_transfer_function([1.8], from_roots([-1, -2, -9.5]), dt=1.5, continuous=True)
 
@@ -22,14 +22,14 @@ def example_plant():
 @pytest.fixture(scope="session")
 def example_feedback():
     """K(z) = (9.55 z - 3.55) / z."""
-    from optilc.plants.linear import from_transfer_function
+    from optilc.models.linear import from_transfer_function
 
     return from_transfer_function([9.55, -3.55], [1, 0], dt=1.5, continuous=False, name="feedback")
 
 
 @pytest.fixture(scope="session")
 def example_loop(example_plant, example_feedback):
-    from optilc.sim import TwoDofLoop
+    from optilc.simulation.loop import TwoDofLoop
 
     return TwoDofLoop(plant=example_plant, feedback=example_feedback)
 

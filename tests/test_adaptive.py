@@ -18,12 +18,15 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from optilc import robot, spec
+from optilc import spec
+from optilc.design import robot as robot_design
 from optilc.errors import SpecError
 from optilc.laws.adaptive import Ailc, AilcBaseline, PdIlc
 from optilc.laws.q_filter import ZeroPhaseLowPass
-from optilc.plants.manipulator import PlanarManipulator
-from optilc.trajectories import minimum_jerk
+from optilc.models.manipulator import PlanarManipulator
+from optilc.models.trajectories import minimum_jerk
+from optilc.simulation import robot
+from optilc.studies import robot as robot_study
 
 REPO = Path(__file__).resolve().parents[1]
 ONE_LINK_FRICTION = dict(fbrk=2.0, fc=1.5, f=0.8, vst=0.1, vcoul=0.05)
@@ -194,7 +197,7 @@ def test_light_arm_needs_sub_steps():
 @pytest.fixture(scope="module")
 def three_link_study():
     loaded = spec.load(REPO / "designs" / "robot_ailc_3dof.yaml")
-    return robot.verify(robot.build(loaded))
+    return robot_study.verify(robot_design.build(loaded))
 
 
 @pytest.mark.slow

@@ -139,7 +139,7 @@ def test_unknown_criterion():
 def test_long_trial_certificate_bounds_the_dense_one():
     # Frequency-response bound: ||I - eta H||_2 <= max_w |1 - eta G(w)| (Toeplitz section of the
     # symbol), and the eigenvalues are exact. Reference: the dense lifted matrix at N = 150.
-    from optilc.analysis import long_trial_convergence
+    from optilc.analysis.convergence import long_trial_convergence
 
     markov = np.concatenate([[0.0], 0.3 * 0.95 ** np.arange(400) * np.cos(0.2 * np.arange(400))])
     lifted = lift(markov, 150)
@@ -156,15 +156,14 @@ def test_long_trial_certificate_bounds_the_dense_one():
 
 
 def test_long_trial_certificate_needs_the_true_delay():
-    from optilc.analysis import long_trial_convergence
+    from optilc.analysis.convergence import long_trial_convergence
 
     with pytest.raises(SpecError, match="learning.delay: the long-trial certificate needs"):
         long_trial_convergence(lift(MARKOV, 20, delay=2), 1.0)
 
 
 def test_certify_switches_to_the_structured_path_for_long_trials(example_loop, monkeypatch):
-    from optilc import LearningProblem, PType, QFilter, ZeroPhaseLowPass, certify
-    from optilc import analysis
+    from optilc import LearningProblem, PType, QFilter, ZeroPhaseLowPass, analysis, certify
 
     problem = LearningProblem(loop=example_loop, samples=60)
     dense = certify(PType(eta=9.2), problem)

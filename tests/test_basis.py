@@ -11,7 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from optilc.basis import (
+from optilc.errors import DimensionError, SpecError
+from optilc.models.basis import (
     BasisContext,
     BSpline,
     Constant,
@@ -27,7 +28,6 @@ from optilc.basis import (
     basis_names,
     conditioning,
 )
-from optilc.errors import DimensionError, SpecError
 
 DT = 1.5
 T = DT * np.arange(60)  # Example 5.2 grid, T[-1] = 88.5 s

@@ -13,7 +13,7 @@ from optilc import Disturbances, LearningProblem
 from optilc.errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
 from optilc.laws.constrained import ConstrainedNormOptimal, input_sensitivity
 from optilc.laws.norm_optimal import NormOptimal
-from optilc.lifted import markov_parameters, toeplitz_blocks
+from optilc.models.lifted import markov_parameters, toeplitz_blocks
 
 N = 60
 TRIALS = 8
@@ -329,7 +329,7 @@ def test_wrong_signal_shape_is_a_dimension_error(problem):
 
 
 def test_condensed_window_above_the_dense_limit_is_refused(example_loop):
-    from optilc.analysis import DENSE_LIMIT
+    from optilc.analysis.convergence import DENSE_LIMIT
 
     long = LearningProblem(loop=example_loop, samples=DENSE_LIMIT + 2)
     with pytest.raises(SpecError, match=r"task\.samples: the condensed QP .* dense lifted matrices, "
@@ -347,8 +347,8 @@ def test_unknown_formulation_lists_the_valid_ones():
 
 def mimo_loop():
     """A 2x2 discrete plant (3 states) under a 2x2 PI-like controller with feedthrough; dt = 0.1 s."""
-    from optilc.plants.linear import from_state_space
-    from optilc.sim import TwoDofLoop
+    from optilc.models.linear import from_state_space
+    from optilc.simulation.loop import TwoDofLoop
 
     A = np.array([[0.6, 0.2, 0.0], [0.0, 0.5, 0.1], [0.1, 0.0, 0.7]])
     B = np.array([[1.0, 0.0], [0.3, 1.0], [0.0, 0.5]])
@@ -361,8 +361,8 @@ def mimo_loop():
 
 def feedthrough_loop():
     """Plant (z + 0.5)/(z - 0.3) with direct feedthrough (delay 0), K = 0.5/(z - 0.2); dt = 0.1 s."""
-    from optilc.plants.linear import from_transfer_function
-    from optilc.sim import TwoDofLoop
+    from optilc.models.linear import from_transfer_function
+    from optilc.simulation.loop import TwoDofLoop
 
     plant = from_transfer_function([1.0, 0.5], [1.0, -0.3], dt=0.1, continuous=False)
     feedback = from_transfer_function([0.5], [1.0, -0.2], dt=0.1, continuous=False, name="feedback")
@@ -384,8 +384,9 @@ def small_case(name, example_loop):
 
 @pytest.mark.parametrize("case", ["example_5_1", "mimo", "feedthrough"])
 def test_closed_loop_state_space_has_the_loops_markov_parameters(case, example_loop):
-    from optilc.laws.constrained import closed_loop_matrices
     import control
+
+    from optilc.laws.constrained import closed_loop_matrices
 
     loop, _, _ = small_case(case, example_loop)
     A, B, Cy, Dy, Cu = closed_loop_matrices(loop)

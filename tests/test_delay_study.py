@@ -10,11 +10,11 @@ import yaml
 from scipy.linalg import toeplitz
 
 from optilc import LearningProblem, spec
-from optilc.delay_study import DelayStudy, delay_study, delay_study_of_design
-from optilc.design import build
+from optilc.design.builder import build
 from optilc.errors import SpecError
-from optilc.plants.linear import from_transfer_function
-from optilc.sim import TwoDofLoop
+from optilc.models.linear import from_transfer_function
+from optilc.simulation.loop import TwoDofLoop
+from optilc.studies.delay import DelayStudy, delay_study, delay_study_of_design
 from tests.conftest import DESIGNS, zoh_markov
 
 N = 60

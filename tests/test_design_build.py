@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from optilc.design import Design, build
-from optilc.errors import DimensionError, SpecError
-from optilc.ilc import LearningProblem
+from optilc.design.builder import Design, build
+from optilc.errors import SpecError
 from optilc.laws import LiftedMatrix, PreviousFeedback, PType, QFilter
-from optilc.lifted import markov_parameters
-from optilc.spec import load, loads
+from optilc.models.lifted import markov_parameters
+from optilc.simulation.experiment import LearningProblem
+from optilc.spec.schema import load, loads
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "designs" / "example_5_1.yaml"

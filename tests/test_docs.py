@@ -23,8 +23,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from optilc import design, expr, spec
+from optilc import design, spec
 from optilc.errors import SpecError
+from optilc.spec import expressions as expr
 
 REPO = Path(__file__).resolve().parents[1]
 SPEC_DOC = REPO / "docs" / "spec.md"
@@ -92,9 +93,9 @@ def _spec_text(block: dict) -> str:
 def _check(text: str, directory: Path):
     loaded = spec.loads(text, source_path=str(directory / "spec.yaml"))
     if loaded.plant.kind == "planar_manipulator":  # robot specs have their own pipeline
-        from optilc import robot
+        from optilc.design import robot as robot_design
 
-        return robot.build(loaded)
+        return robot_design.build(loaded)
     return design.build(loaded)
 
 

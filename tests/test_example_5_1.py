@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from optilc import LearningProblem, certify, run, spec
-from optilc.design import build
+from optilc.design.builder import build
 from tests.conftest import DESIGNS, zoh_markov
 
 ETA = 9.2

@@ -12,15 +12,7 @@ import pytest
 import scipy.signal
 
 from optilc.errors import SpecError
-from optilc.expr import (
-    CONSTANTS,
-    FUNCTIONS,
-    MAX_DEPTH,
-    MAX_LENGTH,
-    Expression,
-    evaluate_signal,
-    parse,
-)
+from optilc.spec.expressions import CONSTANTS, FUNCTIONS, MAX_DEPTH, MAX_LENGTH, Expression, evaluate_signal, parse
 
 PATH = "reference.y"
 T = 1.5 * np.arange(60)

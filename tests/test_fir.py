@@ -24,7 +24,7 @@ import pytest
 from optilc import LearningProblem, TwoDofLoop, ZeroPhaseLowPass, lift, run
 from optilc.errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
 from optilc.laws.fir import FirLaw, fir_apply, fir_frequency_response, fir_matrix
-from optilc.plants.linear import from_transfer_function
+from optilc.models.linear import from_transfer_function
 from optilc.synthesis import FirDesign, fir_filter, plant_frequency_response
 
 POLE, GAIN, DT = 0.9, 0.1, 0.01
@@ -349,7 +349,7 @@ def test_law_rejects_bad_parameters_and_mimo_loops():
         FirLaw(taps=[1.0, np.nan])
     with pytest.raises(DimensionError, match="learning.taps"):
         FirLaw(taps=np.ones((2, 2)))
-    from optilc.plants.linear import from_state_space
+    from optilc.models.linear import from_state_space
 
     mimo = TwoDofLoop(plant=from_state_space(0.5 * np.eye(2), np.eye(2), np.eye(2), None, dt=DT,
                                              continuous=False))

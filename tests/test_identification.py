@@ -7,8 +7,8 @@ import pytest
 from scipy.signal import lfilter
 from scipy.stats import norm
 
+from optilc.analysis.markov_estimation import convolution_regressor, estimate_markov
 from optilc.errors import DimensionError, SpecError
-from optilc.identification import convolution_regressor, estimate_markov
 from tests.conftest import zoh_markov
 
 # ILC-NOTES section 2: tiny first Markov parameters that noise can hide; true relative degree 1.

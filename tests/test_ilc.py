@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from optilc import Disturbances, LearningProblem, PType, SpecError, assess, run
-from optilc.plants.linear import from_roots, from_transfer_function
+from optilc.models.linear import from_roots, from_transfer_function
 
 
 def test_history_shapes_and_metrics(example_loop, example_signals):

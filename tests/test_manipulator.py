@@ -13,7 +13,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from optilc.errors import SpecError
-from optilc.plants.manipulator import PlanarManipulator, StribeckFriction
+from optilc.models.manipulator import PlanarManipulator, StribeckFriction
 
 FRICTION = [dict(fbrk=4.0, fc=3.0, f=2.0, vst=0.1, vcoul=0.05), dict(fbrk=3.0, fc=2.0, f=1.5, vst=0.2, vcoul=0.05),
             dict(fbrk=1.5, fc=1.0, f=0.5, vst=0.1, vcoul=0.02)]

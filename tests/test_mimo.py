@@ -13,12 +13,13 @@ import control
 import numpy as np
 import pytest
 
-from optilc import ilc
-from optilc.analysis import assess, certify
-from optilc.design import build
+from optilc.analysis.certificate import certify
+from optilc.design.builder import build
 from optilc.errors import SpecError
-from optilc.ilc import LearningProblem
-from optilc.spec import load, loads
+from optilc.simulation import experiment as ilc
+from optilc.simulation.experiment import LearningProblem
+from optilc.spec.schema import load, loads
+from optilc.studies.assessment import assess
 
 DESIGN = Path(__file__).resolve().parents[1] / "designs" / "mimo_feedback_2x2.yaml"
 

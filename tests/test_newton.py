@@ -5,15 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from optilc.analysis import assess, certify
+from optilc.analysis.certificate import certify
+from optilc.analysis.gain_bounds import gain_bounds
+from optilc.analysis.newton import newton_certificate
 from optilc.errors import SpecError
-from optilc.ilc import Disturbances, LearningProblem, run
 from optilc.laws.newton import NewtonIlc
 from optilc.laws.p_type import PType
-from optilc.nonlinear import TrialMap, gain_bounds, newton_certificate
-from optilc.plants.linear import from_transfer_function
-from optilc.plants.ode import OdePlant
-from optilc.sim import TwoDofLoop
+from optilc.models.linear import from_transfer_function
+from optilc.models.ode import OdePlant
+from optilc.simulation.experiment import Disturbances, LearningProblem, run
+from optilc.simulation.loop import TwoDofLoop
+from optilc.simulation.trial_map import TrialMap
+from optilc.studies.assessment import assess
 
 from .test_nonlinear import SAMPLES, discrete_lti_loops, pendulum_loop, pendulum_reference
 
@@ -289,7 +292,7 @@ def test_newton_on_cvodes_plant_matches_rk4_run():
 
 def test_newton_learns_the_set_point_in_the_prefilter_structure():
     """Pre-filter structure on an open-loop unstable plant: rho -> y is T; Newton is deadbeat."""
-    from optilc.plants.linear import from_transfer_function as tf
+    from optilc.models.linear import from_transfer_function as tf
 
     plant = tf([1.0], [1.0, -1.2], dt=0.1, continuous=False)  # pole 1.2: unstable
     feedback = tf([0.9], [1.0], dt=0.1, continuous=False, name="feedback")

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from optilc import LearningProblem, ZeroPhaseLowPass, fixed_point, lift
+from optilc.analysis.noise import NoiseCovariance, noise_covariance
 from optilc.errors import DimensionError, SpecError
-from optilc.noise import NoiseCovariance, noise_covariance
 
 N = 60
 ETA = 9.2  # the P-type gain of Example 5.1 of [SA]
@@ -196,7 +196,8 @@ def test_coloured_noise_has_the_ar1_covariance(pole):
     # Seeded Monte Carlo (default_rng(5)): 40000 draws of 6 samples; the sample covariance of
     # Gaussian data has entry standard errors std^2 sqrt((1 + rho_ij^2) / R) <= 0.09 / 141; we
     # allow 5 of them (atol 3.2e-3) against std^2 pole^|i-j| (closed form of the AR(1) process).
-    from optilc.noise import ar1_covariance, coloured_noise
+    from optilc.analysis.noise import ar1_covariance
+    from optilc.simulation.disturbances import coloured_noise
 
     rng = np.random.default_rng(5)
     std, runs = 0.3, 40000
@@ -226,7 +227,7 @@ def test_trial_draws_keep_the_measurement_noise_of_earlier_versions(example_loop
 def test_prediction_transient_starts_from_the_trial_noise():
     # Before any learning (K = 0) the covariance is W itself; after one trial it is
     # H B W B' H' + W (ILC-NOTES section 5 with Sigma_u(1) = B W B'; B = eta I here).
-    from optilc.monte_carlo import predict_noise
+    from optilc.studies.monte_carlo import predict_noise
 
     built = build_design("monte_carlo_disturbance.yaml")
     zero = predict_noise(built, trials=0)
@@ -242,7 +243,7 @@ def build_design(name, **noise):
     import yaml
 
     from optilc import spec
-    from optilc.design import build
+    from optilc.design.builder import build
 
     data = yaml.safe_load((DESIGNS / name).read_text())
     data["verify"]["noise"].update(noise)
@@ -257,8 +258,8 @@ def test_monte_carlo_variance_profile_matches_the_prediction_with_disturbances()
     # sqrt(2 trace(Sigma^2) / R) / n (Gaussian). Tolerance: 4 standard errors.
     from scipy.linalg import solve_discrete_lyapunov
 
-    from optilc.monte_carlo import monte_carlo_study
-    from optilc.noise import ar1_covariance
+    from optilc.analysis.noise import ar1_covariance
+    from optilc.studies.monte_carlo import monte_carlo_study
 
     built = build_design("monte_carlo_disturbance.yaml")
     runs = 400
@@ -295,7 +296,7 @@ def _filtered_output_part(built):
     """S_w V S_w' of the output disturbance, recomputed from python-control's sensitivity."""
     import control
 
-    from optilc.noise import ar1_covariance
+    from optilc.analysis.noise import ar1_covariance
 
     loop = built.loop
     S = control.feedback(control.ss([], [], [], [[1.0]], loop.dt), loop.plant.system * loop.feedback.system)
@@ -313,9 +314,9 @@ def test_measurement_noise_only_keeps_the_noise_study_numbers():
     import control
 
     from optilc import Disturbances, PType, run, spec
-    from optilc.design import build
-    from optilc.monte_carlo import monte_carlo_study
-    from optilc.studies import noise_study
+    from optilc.design.builder import build
+    from optilc.studies.generalisation import noise_study
+    from optilc.studies.monte_carlo import monte_carlo_study
 
     built = build(spec.load(DESIGNS / "noise_study.yaml"))
     loop = built.loop
@@ -352,12 +353,11 @@ def test_prediction_holds_in_the_prefilter_structure():
     # noise 0.01 and a coloured output disturbance 0.02 (pole 0.5): in the pre-filter loop both
     # still reach the measured error through S, with H = T. Seeded Monte Carlo, 300 runs of 15
     # trials; tolerance 4 standard errors sqrt(2 trace(Sigma^2) / R) / n as above.
-    from optilc.monte_carlo import monte_carlo_study
-
     import yaml
 
     from optilc import spec
-    from optilc.design import build
+    from optilc.design.builder import build
+    from optilc.studies.monte_carlo import monte_carlo_study
 
     data = yaml.safe_load((DESIGNS / "prefilter_unstable.yaml").read_text())
     data["verify"] = {"trials": 15, "noise": {"output_std": 0.01, "seed": 2, "output_disturbance_std": 0.02,

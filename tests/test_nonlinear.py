@@ -7,12 +7,13 @@ from functools import lru_cache
 import numpy as np
 import pytest
 
+from optilc.analysis.gain_bounds import gain_bounds
 from optilc.errors import SpecError
-from optilc.ilc import LearningProblem
-from optilc.nonlinear import TrialMap, gain_bounds, structural_delay
-from optilc.plants.linear import from_state_space, from_transfer_function
-from optilc.plants.ode import OdePlant
-from optilc.sim import TwoDofLoop
+from optilc.models.linear import from_state_space, from_transfer_function
+from optilc.models.ode import OdePlant
+from optilc.simulation.experiment import LearningProblem
+from optilc.simulation.loop import TwoDofLoop
+from optilc.simulation.trial_map import TrialMap, structural_delay
 
 # Damped pendulum, torque input, angle output; sampled slowly (0.5 s) under a proportional
 # feedback so that P-type learning is well behaved (see tests/test_newton.py).
@@ -264,7 +265,7 @@ def test_trials_argument_checked():
 
 def test_saturated_actuator_gain_vanishes_and_warns():
     """Under saturation the input has no effect (g = 0); elsewhere the gain is the plain loop's."""
-    from optilc.sim import Actuator
+    from optilc.simulation.loop import Actuator
 
     plain = pendulum_loop()
     saturated = TwoDofLoop(plant=plain.plant, feedback=plain.feedback, actuator=Actuator(upper=np.array([0.8])))

@@ -10,9 +10,9 @@ import scipy.integrate
 import scipy.linalg
 
 from optilc.errors import SpecError
-from optilc.plants.linear import from_state_space, from_transfer_function
-from optilc.plants.ode import OdePlant
-from optilc.sim import TwoDofLoop
+from optilc.models.linear import from_state_space, from_transfer_function
+from optilc.models.ode import OdePlant
+from optilc.simulation.loop import TwoDofLoop
 
 # x1' = x2, x2' = -2 x1 - 3 x2 + u, y = x1: G(s) = 1 / ((s + 1)(s + 2)).
 A = np.array([[0.0, 1.0], [-2.0, -3.0]])

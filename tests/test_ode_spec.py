@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from optilc import ilc
-from optilc.design import build
+from optilc.design.builder import build
 from optilc.errors import DimensionError, SpecError
-from optilc.ilc import LearningProblem
-from optilc.plants.linear import from_state_space, from_transfer_function
-from optilc.plants.ode import OdePlant
-from optilc.sim import Actuator, TwoDofLoop
-from optilc.spec import loads
+from optilc.models.linear import from_state_space, from_transfer_function
+from optilc.models.ode import OdePlant
+from optilc.simulation import experiment as ilc
+from optilc.simulation.experiment import LearningProblem
+from optilc.simulation.loop import Actuator, TwoDofLoop
+from optilc.spec.schema import loads
 
 # x1' = x2, x2' = -2 x1 - 3 x2 + u, y = x1: G(s) = 1/((s+1)(s+2)), dt = 0.1 s.
 ODE_SPEC = """

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 from optilc import LearningProblem, PType, assess, certify, run, spec
-from optilc.analysis import parameter_iteration
-from optilc.basis import BasisContext, Constant, Exponential, PowerExponential, Reference
-from optilc.design import build
+from optilc.analysis.certificate import parameter_iteration
+from optilc.design.builder import build
 from optilc.errors import SpecError
+from optilc.laws.least_squares import FitBounds
 from optilc.laws.parameterised import Parameterised
-from optilc.synthesis.least_squares import FitBounds
-from optilc.studies import generalisation
+from optilc.models.basis import BasisContext, Constant, Exponential, PowerExponential
+from optilc.studies.generalisation import generalisation
 from tests.conftest import DESIGNS
 
 N = 60

@@ -16,12 +16,13 @@ import scipy.signal
 from scipy.linalg import toeplitz
 
 from optilc import analysis, design, spec
+from optilc.analysis.prefilter import conditioning
 from optilc.errors import SpecError
-from optilc.ilc import LearningProblem, run
 from optilc.laws import PType
-from optilc.plants.linear import from_state_space, from_transfer_function
-from optilc.prefilter import DiscretePrefilter, LeadLagPrefilter, conditioning
-from optilc.sim import TwoDofLoop
+from optilc.models.linear import from_state_space, from_transfer_function
+from optilc.models.prefilter import DiscretePrefilter, LeadLagPrefilter
+from optilc.simulation.experiment import LearningProblem, run
+from optilc.simulation.loop import TwoDofLoop
 
 DT = 0.05
 
@@ -341,7 +342,7 @@ def test_noise_study_in_the_prefilter_structure():
     (mean of the last 5 trials) against 0.01703. Tolerance 3 %: the mean of per-run RMS values is
     slightly below the root of the mean square (Jensen), and the Monte Carlo spread is ~0.5 %.
     """
-    from optilc.studies import noise_study
+    from optilc.studies.generalisation import noise_study
 
     text = SPEC.replace('task: {samples: 30, reference: "1 - exp(-2*t)"}',
                         'task: {samples: 100, reference: "1 - exp(-2*t)"}')

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 import yaml
 
-from optilc import cli, robot, spec
+from optilc import cli, spec
+from optilc.design import robot as robot_design
 from optilc.errors import SpecError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -43,10 +44,10 @@ def _robot(**changes) -> dict:
 def test_robot_designs_load_and_build():
     for path, n, laws in ((THREE_DOF, 3, ("ailc", "ailc_baseline", "pd_ilc")),
                           (ONE_DOF, 1, ("pd_ilc", "ailc", "ailc_baseline"))):
-        built = robot.build(spec.load(path))
+        built = robot_design.build(spec.load(path))
         assert built.plant.n == n
         assert tuple(law.name for law in built.laws) == laws
-    built = robot.build(spec.load(THREE_DOF))
+    built = robot_design.build(spec.load(THREE_DOF))
     assert built.trajectory.samples == 16001 and built.trials == 5
     np.testing.assert_allclose(built.disturbance[1000], [0.3 * np.sin(0.8), 0.2 * np.sin(1.2), 0.1 * np.sin(2.0)])
     np.testing.assert_allclose(built.L, np.diag([30.0, 15.0, 4.0]))
@@ -83,7 +84,7 @@ def test_robot_designs_load_and_build():
 ])
 def test_bad_robot_spec_names_the_key(changes, pattern):
     with pytest.raises(SpecError, match=pattern):
-        robot.build(_load(_robot(**changes)))
+        robot_design.build(_load(_robot(**changes)))
 
 
 def test_lti_spec_with_a_robot_law_or_section_is_an_error():

@@ -29,9 +29,7 @@ from scipy.linalg import solve_discrete_lyapunov
 from scipy.optimize import minimize
 
 from optilc.errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
-from optilc.synthesis import (RobustGain, TargetGain, design_target, eta_from_target,
-                              robust_eta)
-from optilc.synthesis import robust
+from optilc.synthesis import RobustGain, TargetGain, design_target, eta_from_target, robust, robust_eta
 
 #: A certificate recomputed here must hold to this (the module's own check uses the same).
 CERT_ATOL = 1e-6

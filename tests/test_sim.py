@@ -9,7 +9,7 @@ import pytest
 
 from optilc import SpecError, TwoDofLoop, lift
 from optilc.errors import DimensionError
-from optilc.plants.linear import from_state_space, from_transfer_function
+from optilc.models.linear import from_state_space, from_transfer_function
 
 
 def closed_loop_reference(loop, u_ff, r, v, d, n):

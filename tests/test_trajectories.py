@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from optilc.errors import SpecError
-from optilc.trajectories import minimum_jerk
+from optilc.models.trajectories import minimum_jerk
 
 WAYPOINTS = [[0.0, 0.0, 0.0], [0.9, -1.8, 0.9], [0.0, 0.0, 0.0], [-0.9, 1.8, -0.9], [0.0, 0.0, 0.0]]
 MOVES = [3, 3, 3, 3]

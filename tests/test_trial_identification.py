@@ -11,9 +11,9 @@ from scipy.signal import cont2discrete, lfilter
 from scipy.stats import binom
 
 from optilc import spec
-from optilc.design import build
+from optilc.design.builder import build
 from optilc.errors import SpecError
-from optilc.trial_identification import IdentificationStudy, identification_study
+from optilc.studies.identification import IdentificationStudy, identification_study
 from tests.conftest import DESIGNS, zoh_markov
 
 BASE = yaml.safe_load((DESIGNS / "example_5_1.yaml").read_text())
@@ -98,7 +98,7 @@ def test_closed_loop_intervals_use_the_coloured_noise_covariance():
     # 0.948 per parameter (99.9 %), and pooled within +/- 2.5 %.
     import control
 
-    from optilc.identification import convolution_regressor
+    from optilc.analysis.markov_estimation import convolution_regressor
 
     built = build(spec.loads(spec_text({"parameters": 10, "noise_std": 0.02, "confidence": 0.95}, samples=120)))
     study = identification_study(built)

@@ -1,11 +1,22 @@
-"""Learning laws behind one interface: ``init(problem) -> workspace``, ``update(workspace, u, e)``."""
+"""Learning laws behind one interface: ``init(problem) -> workspace``, ``update(workspace, u, e)``.
 
-from .adaptive import Ailc, AilcBaseline, PdIlc, RobotLaw
-from .base import LearningLaw, LinearLearning, Workspace
-from .lifted_matrix import LiftedMatrix
-from .newton import NewtonIlc
-from .p_type import PreviousFeedback, PType
-from .q_filter import QFilter, ZeroPhaseLowPass
+A law may also have in-trial dynamics (controller states and a control term compiled into the
+trial's CasADi step, beside its between-trial update): the adaptive robot laws of
+:mod:`optilc.laws.adaptive`.
+"""
 
-__all__ = ["Ailc", "AilcBaseline", "LearningLaw", "LiftedMatrix", "LinearLearning", "NewtonIlc", "PType", "PdIlc",
-           "PreviousFeedback", "QFilter", "RobotLaw", "Workspace", "ZeroPhaseLowPass"]
+from optilc.laws.adaptive import Ailc, AilcBaseline, PdIlc, RobotLaw
+from optilc.laws.base import LearningLaw, LinearLearning, Workspace
+from optilc.laws.constrained import ConstrainedNormOptimal
+from optilc.laws.fir import FirLaw
+from optilc.laws.least_squares import ConstrainedLeastSquares, FitBounds, FitResult
+from optilc.laws.lifted_matrix import LiftedMatrix
+from optilc.laws.newton import NewtonIlc
+from optilc.laws.norm_optimal import NormOptimal
+from optilc.laws.p_type import PreviousFeedback, PType
+from optilc.laws.parameterised import Parameterised
+from optilc.laws.q_filter import QFilter, ZeroPhaseLowPass
+
+__all__ = ["Ailc", "AilcBaseline", "ConstrainedLeastSquares", "ConstrainedNormOptimal", "FirLaw", "FitBounds",
+           "FitResult", "LearningLaw", "LiftedMatrix", "LinearLearning", "NewtonIlc", "NormOptimal", "PType",
+           "Parameterised", "PdIlc", "PreviousFeedback", "QFilter", "RobotLaw", "Workspace", "ZeroPhaseLowPass"]

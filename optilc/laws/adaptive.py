@@ -48,8 +48,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import SpecError
-from .q_filter import ZeroPhaseLowPass
+from optilc.errors import SpecError
+from optilc.laws.q_filter import ZeroPhaseLowPass
 
 __all__ = ["Ailc", "AilcBaseline", "PdIlc", "RobotLaw"]
 

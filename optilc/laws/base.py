@@ -18,12 +18,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import SpecError
+from optilc.errors import SpecError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..ilc import LearningProblem
-    from ..lifted import LiftedSystem
-    from ..sim import TrialRecord
+    from optilc.models.lifted import LiftedSystem
+    from optilc.simulation.loop import TrialRecord
+    from optilc.simulation.problem import LearningProblem
 
 __all__ = ["LearningLaw", "LinearLearning", "Workspace", "shift_back"]
 

@@ -72,10 +72,10 @@ from itertools import combinations
 
 import numpy as np
 
-from .. import analysis
-from ..errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
-from .base import LearningLaw, LinearLearning, Workspace, shift_back
-from .norm_optimal import NormOptimal
+from optilc.errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
+from optilc.laws.base import LearningLaw, LinearLearning, Workspace, shift_back
+from optilc.laws.norm_optimal import NormOptimal
+from optilc.models.lifted import DENSE_LIMIT, is_long
 
 __all__ = ["ConstrainedNormOptimal", "closed_loop_matrices", "input_sensitivity"]
 
@@ -207,13 +207,13 @@ class ConstrainedNormOptimal(LearningLaw):
                             "instead", path="learning.law")
         workspace = self._workspace(problem, self.delay)
         d, n = workspace.delay, workspace.window
-        long = analysis.is_long(problem.lifted(d))
+        long = is_long(problem.lifted(d))
         if self.formulation == "condensed" and long:
             raise SpecError(
                 f"the condensed QP of constrained norm-optimal learning has the whole window of u_ff "
                 f"as its variable, so its Hessian H'QeH ({n * problem.nu} x {n * problem.nu}) and the "
                 f"total-input map (I + K G)^-1 are dense lifted matrices, limited to "
-                f"{analysis.DENSE_LIMIT} samples x channels; got a {n}-sample window ({problem.nu} "
+                f"{DENSE_LIMIT} samples x channels; got a {n}-sample window ({problem.nu} "
                 f"inputs, {problem.ny} outputs): use formulation 'sparse' (or 'auto', which picks it "
                 "for long windows) or shorten the task", path="task.samples")
         sparse = self.formulation == "sparse" or (self.formulation == "auto" and long)
@@ -476,7 +476,7 @@ class _QP(ABC):
     def solve(self, u: np.ndarray, e: np.ndarray, base: np.ndarray | None, *, warm: bool) -> _Solution:
         import osqp
 
-        from ..synthesis.least_squares import _silenced_c_stdout
+        from optilc.laws.least_squares import _silenced_c_stdout
 
         n, d = self.window, self.delay
         qe, s, r = float(self.law.qe), float(self.law.s), float(self.law.r)
@@ -557,7 +557,7 @@ class _QP(ABC):
 
     def _check_bounds_met(self, x: np.ndarray, offsets: dict) -> None:
         """Reject a 'solved' result that violates a bound by more than VIOLATION_TOLERANCE."""
-        from ..synthesis.least_squares import _relative_gap
+        from optilc.laws.least_squares import _relative_gap
 
         for group, rows in self.rows.items():
             values = rows.matrix @ x + offsets[group]
@@ -570,7 +570,7 @@ class _QP(ABC):
                     f"(now {self.law.eps:g}) or raise max_iter (now {self.law.max_iter})")
 
     def _active(self, x: np.ndarray, offsets: dict) -> tuple[dict, dict]:
-        from ..synthesis.least_squares import _gap
+        from optilc.laws.least_squares import _gap
 
         active, indices = {}, {}
         for group, rows in self.rows.items():
@@ -709,7 +709,7 @@ class _CondensedQP(_QP):
     def _total_rows(self, problem) -> _Rows:
         import scipy.sparse as sparse
 
-        from ..lifted import markov_parameters, toeplitz_blocks
+        from optilc.models.lifted import markov_parameters, toeplitz_blocks
 
         markov = markov_parameters(input_sensitivity(problem.loop), self.samples)
         self.T = toeplitz_blocks(markov, self.samples)[:, : self.window_size]  # (N nu, n nu)
@@ -741,7 +741,7 @@ class _SparseQP(_QP):
     def _build(self, problem):
         import scipy.sparse as sparse
 
-        N, n, d, nu, ny = self.samples, self.window, self.delay, self.nu, self.ny
+        N, n, d, ny = self.samples, self.window, self.delay, self.ny
         A, B, Cy, Dy, Cu = closed_loop_matrices(problem.loop)
         nz = A.shape[0]
         self.nz = nz
@@ -877,20 +877,20 @@ def _samples(count: int) -> str:
 
 
 def _violation_tolerance() -> float:
-    from ..synthesis.least_squares import VIOLATION_TOLERANCE
+    from optilc.laws.least_squares import VIOLATION_TOLERANCE
 
     return VIOLATION_TOLERANCE
 
 
 def _slack(bound: float) -> float:
     """Tolerance of a bound check: VIOLATION_TOLERANCE of max(1, |bound|)."""
-    from ..synthesis.least_squares import VIOLATION_TOLERANCE
+    from optilc.laws.least_squares import VIOLATION_TOLERANCE
 
     return VIOLATION_TOLERANCE * max(1.0, abs(bound)) if math.isfinite(bound) else 0.0
 
 
 def _join(parts, *, last: str = "and") -> str:
-    from ..synthesis.least_squares import _join as join
+    from optilc.laws.least_squares import _join as join
 
     return join(parts, last=last)
 

@@ -27,10 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import DimensionError, SpecError
-from ..lifted import toeplitz_blocks
-from .base import LearningLaw, LinearLearning, Workspace, shift_back
-from .q_filter import ZeroPhaseLowPass
+from optilc.errors import DimensionError, SpecError
+from optilc.laws.base import LearningLaw, LinearLearning, Workspace, shift_back
+from optilc.laws.q_filter import ZeroPhaseLowPass
+from optilc.models.lifted import toeplitz_blocks
 
 __all__ = ["FirLaw", "fir_apply", "fir_frequency_response", "fir_matrix"]
 
@@ -152,7 +152,7 @@ class FirLaw(LearningLaw):
         return u_next
 
     def linear_model(self, problem) -> LinearLearning:
-        from ..analysis import DENSE_LIMIT, is_long
+        from optilc.models.lifted import DENSE_LIMIT, is_long
 
         workspace = self.init(problem)
         lifted = problem.lifted(workspace.delay)

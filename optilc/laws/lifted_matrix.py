@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import DimensionError
-from .base import LearningLaw, LinearLearning, Workspace, shift_back
+from optilc.errors import DimensionError
+from optilc.laws.base import LearningLaw, LinearLearning, Workspace, shift_back
 
 __all__ = ["LiftedMatrix"]
 

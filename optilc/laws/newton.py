@@ -33,8 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import SolverFailure, SpecError
-from .base import LearningLaw, Workspace, shift_back
+from optilc.errors import SolverFailure, SpecError
+from optilc.laws.base import LearningLaw, Workspace, shift_back
 
 __all__ = ["NewtonIlc"]
 
@@ -107,7 +107,7 @@ class NewtonIlc(LearningLaw):
     # ----------------------------------------------------------------------------------------
 
     def init(self, problem) -> Workspace:
-        from ..nonlinear import TrialMap, newton_sweep_function, structural_delay
+        from optilc.simulation.trial_map import TrialMap, newton_sweep_function, structural_delay
 
         trial_map = TrialMap.for_problem(problem)
         structural = structural_delay(problem.loop)
@@ -184,7 +184,7 @@ class NewtonIlc(LearningLaw):
         return matvec, rmatvec
 
     def _sweep_solve(self, workspace, u, target):
-        from ..nonlinear import _dense, _windows
+        from optilc.simulation.trial_map import _dense, _windows
 
         trial_map = workspace.data["trial_map"]
         d, n = workspace.delay, workspace.window

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import analysis
-from ..errors import SpecError
-from .base import LearningLaw, LinearLearning, Workspace, shift_back
+from optilc.errors import SpecError
+from optilc.laws.base import LearningLaw, LinearLearning, Workspace, shift_back
+from optilc.models.lifted import DENSE_LIMIT, is_long
 
 __all__ = ["NormOptimal"]
 
@@ -126,10 +126,10 @@ class NormOptimal(LearningLaw):
     def _window_matrix(problem, delay: int) -> np.ndarray:
         """Dense lifted H of the window, refused (before it is formed) above DENSE_LIMIT."""
         lifted = problem.lifted(delay)
-        if analysis.is_long(lifted):
+        if is_long(lifted):
             raise SpecError(
                 f"norm-optimal learning solves with the dense lifted matrix, limited to "
-                f"{analysis.DENSE_LIMIT} samples x channels; got a {lifted.samples}-sample window "
+                f"{DENSE_LIMIT} samples x channels; got a {lifted.samples}-sample window "
                 f"({lifted.nu} inputs, {lifted.ny} outputs). The structured (Riccati) solve for long "
                 "trials is not implemented yet: shorten the task or use p_type",
                 path="task.samples")

@@ -15,8 +15,8 @@ from functools import cached_property
 
 import numpy as np
 
-from ..errors import DimensionError, SpecError
-from .base import LearningLaw, LinearLearning, Workspace
+from optilc.errors import DimensionError, SpecError
+from optilc.laws.base import LearningLaw, LinearLearning, Workspace
 
 __all__ = ["Parameterised"]
 
@@ -56,14 +56,14 @@ class Parameterised(LearningLaw):
     @cached_property
     def Psi(self) -> np.ndarray:
         """(N, p) basis matrix."""
-        from ..basis import basis_matrix
+        from optilc.models.basis import basis_matrix
 
         return basis_matrix(list(self.regressors), self.context)
 
     @cached_property
     def names(self) -> list[str]:
         """One name per column of Psi."""
-        from ..basis import basis_names
+        from optilc.models.basis import basis_names
 
         return basis_names(list(self.regressors), self.context)
 
@@ -76,7 +76,7 @@ class Parameterised(LearningLaw):
                                  f"{self.Psi.shape[0]}")
 
     def init(self, problem) -> Workspace:
-        from ..synthesis.least_squares import ConstrainedLeastSquares
+        from optilc.laws.least_squares import ConstrainedLeastSquares
 
         self._check(problem)
         inner = self.target.init(problem)

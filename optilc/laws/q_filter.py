@@ -15,9 +15,9 @@ from functools import cached_property
 
 import numpy as np
 
-from ..errors import SpecError
-from ..lifted import toeplitz_blocks
-from .base import LearningLaw, LinearLearning, Workspace, as_gain, shift_back
+from optilc.errors import SpecError
+from optilc.laws.base import LearningLaw, LinearLearning, Workspace, as_gain, shift_back
+from optilc.models.lifted import toeplitz_blocks
 
 __all__ = ["QFilter", "ZeroPhaseLowPass"]
 

@@ -12,8 +12,8 @@ import json
 import os
 from pathlib import Path
 
-from ..errors import SpecError
-from .model import ReportModel, build
+from optilc.errors import SpecError
+from optilc.report.model import ReportModel, build
 
 __all__ = ["OUTPUT_FILES", "ReportModel", "build", "check_output", "write"]
 
@@ -49,7 +49,7 @@ def write(model: ReportModel, out_dir: str | Path, *, force: bool = False) -> li
     list of Path
         The files written.
     """
-    from .html import render_html
+    from optilc.report.html import render_html
 
     out_dir = Path(out_dir)
     check_output(out_dir, force=force)

@@ -37,7 +37,7 @@ def schemes_summary(schemes) -> dict:
 
 def comparison_section(schemes, figures, section) -> dict:
     """The "Comparison of learning laws" section: overlaid error norms and a table per law."""
-    from ..comparison import trials_to_reach
+    from optilc.studies.comparison import trials_to_reach
 
     rows = []
     for scheme in schemes:

@@ -29,7 +29,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from ..errors import DimensionError
+from optilc.errors import DimensionError
 
 __all__ = [
     "delay_sweep_figure",

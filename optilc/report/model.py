@@ -13,7 +13,8 @@ from importlib import metadata
 
 import numpy as np
 
-from .. import __version__
+from optilc._version import __version__
+from optilc.report.sections import section as _section
 
 __all__ = ["ReportModel", "build", "library_versions"]
 
@@ -90,7 +91,7 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
     date = date or _datetime.datetime.now(_datetime.timezone.utc).isoformat(timespec="seconds")
     versions = library_versions()
     summary = _summary(design, certificate, runs, date=date, versions=versions)
-    from . import figures
+    from optilc.report import figures
 
     sections = [
         _design_section(design),
@@ -111,7 +112,7 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
              for label, rho, sigma in certificate.per_plant])
         summary["design"]["certificate"]["set"] = certificate.set_description
         sections.insert(2, _plant_set_section(certificate, figures))
-    from . import study_sections
+    from optilc.report import study_sections
 
     if delay_study is not None:
         summary["verification"]["delay_study"] = plain(study_sections.delay_study_summary(delay_study))
@@ -130,7 +131,7 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
             "noise_free_rms": noise.noise_free_rms, "amplification": noise.amplification})
         sections.append(_noise_section(noise, figures))
     if gain_bounds is not None:
-        from .nonlinear_section import gain_bounds_section, gain_bounds_summary
+        from optilc.report.nonlinear_section import gain_bounds_section, gain_bounds_summary
 
         summary["design"]["gain_bounds"] = plain(gain_bounds_summary(gain_bounds, design.law))
         sections.insert(2, gain_bounds_section(gain_bounds, design.law, figures, _section,
@@ -142,7 +143,7 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
             "max_singular_value": trajectory_iterations.max_singular_value,
             "statement": trajectory_iterations.statement})
     if schemes:
-        from .comparison_section import comparison_section, schemes_summary
+        from optilc.report.comparison_section import comparison_section, schemes_summary
 
         summary["schemes"] = plain(schemes_summary(schemes))
         sections.append(comparison_section(schemes, figures, _section))
@@ -269,11 +270,6 @@ def _summary(design, certificate, runs, *, date: str, versions: dict) -> dict:
 # HTML sections
 # ---------------------------------------------------------------------------------------------
 
-def _section(id_: str, title: str, *, paragraphs=(), tables=(), figures=(), notes=()) -> dict:
-    return {"id": id_, "title": title, "paragraphs": list(paragraphs), "tables": list(tables),
-            "figures": list(figures), "notes": list(notes)}
-
-
 def _signal_text(value) -> str:
     if value is None:
         return "none"
@@ -335,7 +331,7 @@ def _structure_text(loop) -> str:
 
 def _prefilter_summary(design) -> dict:
     """Pre-filter Q, the loop's position error and the conditioning of the two lifted maps."""
-    from ..prefilter import conditioning
+    from optilc.analysis.prefilter import conditioning
 
     q = design.loop.prefilter
     return {"alpha": q.alpha, "beta": q.beta, "gain": list(q.gain), "gain_source": q.gain_source,
@@ -462,7 +458,7 @@ def _synthesis_section(result) -> dict:
     tables = [{"caption": "Synthesis result", "columns": ["quantity", "value"], "rows": rows}]
     figures_ = []
     if tradeoff:
-        from . import figures
+        from optilc.report import figures
 
         points = np.asarray([[float(x) for x in point[:3]] for point in tradeoff])
         tables.append({"caption": "Rate / noise trade-off (target dynamics F = lambda I)",
@@ -541,7 +537,7 @@ def error_measures(error: np.ndarray) -> dict:
 
 
 def _parameterised_summary(design, certificate, run: Verification, generalisation) -> dict:
-    from ..ilc import LearningProblem
+    from optilc.simulation.problem import LearningProblem
 
     law, history = design.law, run.history
     iteration = certificate.parameter_iteration
@@ -642,8 +638,9 @@ def _parameterised_section(design, certificate, run: Verification, generalisatio
 
 def _gain_sweep(design, certificate):
     """rho and ||.||_2 of I - eta H over a range of scalar eta (scalar P-type laws only)."""
-    from ..analysis import block_triangular_eigenvalues, is_long
-    from ..ilc import LearningProblem
+    from optilc.analysis.convergence import block_triangular_eigenvalues
+    from optilc.models.lifted import is_long
+    from optilc.simulation.problem import LearningProblem
 
     if design.law.name != "p_type" or np.ndim(design.law.eta) != 0:
         return None

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from optilc.report.sections import section as _section
+
 __all__ = ["delay_study_section", "delay_study_summary", "identification_section", "identification_summary",
            "monte_carlo_section", "monte_carlo_summary"]
 
@@ -55,8 +57,6 @@ def delay_study_summary(study) -> dict:
 
 
 def delay_study_section(study, figures) -> dict:
-    from .model import _section
-
     m = study.relative_degree
     rows = []
     for c in study.cases:
@@ -138,8 +138,6 @@ def identification_summary(study) -> dict:
 
 
 def identification_section(study, figures) -> dict:
-    from .model import _section
-
     e = study.estimate
     rows = []
     siso = e.markov.shape[1:] == (1, 1)
@@ -210,8 +208,6 @@ def monte_carlo_summary(study) -> dict:
 
 
 def monte_carlo_section(study, figures, spec, *, linearised: bool = False) -> dict:
-    from .model import _section
-
     p = study.prediction
     noise = spec.verify.noise
     sources = [f"measurement noise std {noise.output_std:g}"] if noise.output_std > 0 else []

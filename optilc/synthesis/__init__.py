@@ -1,13 +1,15 @@
 """Convex programs (cvxpy/OSQP) that synthesise learning laws.
 
 Names are re-exported lazily (PEP 562), so importing one synthesis module does not import the
-solvers of the others (DESIGN.md, start-up).
+solvers of the others (DESIGN.md, start-up). The constrained least squares that parameterised laws
+solve every trial (``ConstrainedLeastSquares``, ``FitBounds``, ``FitResult``) live with the laws, in
+:mod:`optilc.laws.least_squares`.
 """
 
 _EXPORTS = {
-    "ConstrainedLeastSquares": "least_squares",
-    "FitBounds": "least_squares",
-    "FitResult": "least_squares",
+    "ConstrainedLeastSquares": "optilc.laws.least_squares",
+    "FitBounds": "optilc.laws.least_squares",
+    "FitResult": "optilc.laws.least_squares",
     "RobustCertificate": "robust",
     "RobustGain": "robust",
     "SampledWorstCase": "robust",
@@ -29,7 +31,8 @@ def __getattr__(name: str):
     if name in _EXPORTS:
         from importlib import import_module
 
-        return getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
+        module = _EXPORTS[name]
+        return getattr(import_module(module if module.startswith("optilc.") else f"{__name__}.{module}"), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 

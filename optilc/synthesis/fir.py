@@ -51,11 +51,11 @@ from typing import Sequence
 
 import numpy as np
 
-from ..analysis import DENSE_LIMIT, convergence
-from ..errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
-from ..laws.fir import FirLaw, fir_frequency_response, fir_matrix
-from ..laws.q_filter import ZeroPhaseLowPass
-from ..lifted import LiftedSystem
+from optilc.analysis.convergence import convergence
+from optilc.errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
+from optilc.laws.fir import FirLaw, fir_frequency_response, fir_matrix
+from optilc.laws.q_filter import ZeroPhaseLowPass
+from optilc.models.lifted import DENSE_LIMIT, LiftedSystem
 
 __all__ = ["FirDesign", "fir_filter", "plant_frequency_response", "winding_number"]
 

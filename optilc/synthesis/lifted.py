@@ -76,9 +76,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sparse
 
-from ..analysis import block_triangular_eigenvalues
-from ..errors import DimensionError, SolverFailure, SpecError
-from ..lifted import LiftedSystem
+from optilc.analysis.convergence import block_triangular_eigenvalues
+from optilc.errors import DimensionError, SolverFailure, SpecError
+from optilc.models.lifted import LiftedSystem
 
 __all__ = ["LiftedDesign", "lifted_matrix"]
 

@@ -49,7 +49,7 @@ from typing import Callable, Sequence
 import cvxpy as cp
 import numpy as np
 
-from ..errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
+from optilc.errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
 
 __all__ = ["RobustCertificate", "RobustGain", "SampledWorstCase", "TargetGain", "design_target",
            "eta_from_target", "robust_eta"]

@@ -1,0 +1,393 @@
+"""The certificate of a learning law: what is proven about its trial iteration, and against which plants."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from optilc.analysis.convergence import (
+    Convergence,
+    EtaRange,
+    _asymptotic_range,
+    _law_convergence,
+    condition_number,
+    convergence,
+    deadbeat_gain,
+    eta_range,
+    expand_gain,
+    frequency_condition,
+    long_trial_convergence,
+    transient_peak,
+)
+from optilc.errors import SpecError
+from optilc.models.lifted import DENSE_LIMIT, LiftedSystem, is_long
+
+__all__ = ['Certificate', 'ParameterIteration', 'certify', 'parameter_iteration']
+
+@dataclass(frozen=True)
+class ParameterIteration:
+    """The iteration of a parameterised feed-forward in its parameters (ILC-NOTES 5.4.3).
+
+    ``theta_{k+1} = M theta_k + c`` with ``M = L [Q (I - A H) Psi_w ; Psi_t]`` and
+    ``c = L [Q A e_0 ; 0]``, where ``L = (Psi'Psi + lam I)^{-1} Psi'`` (``Psi^+`` when
+    ``lam = 0``), ``Psi_w`` the window rows of Psi and ``Psi_t`` the last ``d`` rows. With
+    ``Q = I`` this is ``M = I - Psi^+ A H Psi``.
+
+    Attributes
+    ----------
+    convergence : Convergence
+        Spectral radius and largest singular value of M (p x p; ``domain = "parameters"``).
+    fit_operator : (p, N) ndarray
+        L, the least-squares operator.
+    input_gain : (p, n) ndarray
+        ``L_w Q A`` (L's window columns times Q A): ``c = input_gain @ e_0``.
+    basis_rank, basis_columns : int
+    basis_condition_number : float
+        2-norm condition number of Psi (inf when rank-deficient).
+    """
+
+    convergence: Convergence
+    fit_operator: np.ndarray
+    input_gain: np.ndarray
+    basis_rank: int
+    basis_columns: int
+    basis_condition_number: float
+
+    def fixed_point(self, H: np.ndarray, Psi_window: np.ndarray, initial_error: np.ndarray):
+        """``(theta*, e*)`` of the iteration started at theta = 0 from the window error e_0.
+
+        Returns
+        -------
+        theta_star : (p,) ndarray
+        error_star : (n,) ndarray
+            ``e_0 - H Psi_w theta*``.
+        """
+        M = self.convergence.iteration_matrix
+        theta = np.linalg.solve(np.eye(M.shape[0]) - M, self.input_gain @ initial_error)
+        return theta, initial_error - H @ (Psi_window @ theta)
+
+
+def parameter_iteration(law, problem) -> ParameterIteration:
+    """Lifted analysis of a parameterised law's unconstrained parameter iteration.
+
+    Parameters
+    ----------
+    law : optilc.laws.Parameterised
+    problem : LearningProblem
+
+    Returns
+    -------
+    ParameterIteration
+    """
+    linear = law.linear_model(problem)
+    lifted = linear.lifted
+    H, n = lifted.H, lifted.samples
+    Psi = law.Psi
+    p = Psi.shape[1]
+    A = expand_gain(linear.A, rows=H.shape[1], cols=H.shape[0], block=(lifted.nu, lifted.ny))
+    Q = np.eye(n) if linear.Q is None else linear.Q
+    if law.regularisation > 0:
+        L = np.linalg.solve(Psi.T @ Psi + law.regularisation * np.eye(p), Psi.T)
+    else:
+        L = np.linalg.pinv(Psi)
+    Psi_w, Psi_t = Psi[:n], Psi[n:]
+    M = L[:, :n] @ (Q @ (np.eye(n) - A @ H) @ Psi_w) + L[:, n:] @ Psi_t
+    eigenvalues = np.linalg.eigvals(M)
+    singular = np.linalg.svd(Psi, compute_uv=False)
+    rank = int(np.linalg.matrix_rank(Psi))
+    return ParameterIteration(
+        convergence=Convergence(iteration_matrix=M, eigenvalues=eigenvalues,
+                                spectral_radius=float(np.max(np.abs(eigenvalues))),
+                                max_singular_value=float(np.linalg.norm(M, 2)),
+                                transient_peak=transient_peak(M), domain="parameters"),
+        fit_operator=L, input_gain=L[:, :n] @ Q @ A, basis_rank=rank, basis_columns=p,
+        basis_condition_number=float(singular[0] / singular[-1]) if rank == p else float("inf"))
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """What is proven about a linear law on its design model, recomputed from the lifted model.
+
+    Attributes
+    ----------
+    law : str
+        Name of the law.
+    convergence : Convergence
+        Spectral radius, largest singular value and transient peak of the iteration.
+    delay : int
+        Assumed delay of the lifted window.
+    relative_degree : int
+        True delay of the design map ``u_ff -> y``.
+    window : int
+        Samples in the lifted window (trial length minus delay).
+    first_markov : (ny, nu) ndarray
+        ``h_d``, the diagonal block of the lifted H.
+    eta_range_asymptotic, eta_range_monotone : EtaRange or None
+        Scalar gains ``A = eta I`` with ``rho < 1`` / ``||.||_2 < 1`` (square plants).
+    deadbeat_gain : float, (nu, ny) ndarray or None
+        ``h_d^{-1}``, when ``h_d`` is invertible.
+    condition_number : float
+        Of the lifted H.
+    robust : bool or None
+        Whether a plant set is covered (None: one design model only).
+    plants : int
+        How many plants the certificate covers.
+    statement : str
+        What is proven, in words.
+    """
+
+    law: str
+    convergence: Convergence
+    delay: int
+    relative_degree: int
+    window: int
+    first_markov: np.ndarray
+    eta_range_asymptotic: EtaRange | None
+    eta_range_monotone: EtaRange | None
+    deadbeat_gain: object
+    condition_number: float
+    robust: bool | None
+    plants: int
+    statement: str
+    parameter_iteration: ParameterIteration | None = None
+    per_plant: tuple = ()
+    set_description: str | None = None
+    nominal: Convergence | None = None
+
+    @property
+    def spectral_radius(self) -> float:
+        return self.convergence.spectral_radius
+
+    @property
+    def max_singular_value(self) -> float:
+        return self.convergence.max_singular_value
+
+
+def certify(law, problem, *, plant_set=None) -> Certificate:
+    """Certificate of a linear learning law on the design loop, and on a plant set.
+
+    Parameters
+    ----------
+    law : LearningLaw
+        A law with ``linear_model(problem)``.
+    problem : LearningProblem
+        Design loop and trial length.
+    plant_set : PlantSet, optional
+        Plants the certificate must also cover (``optilc.plant_sets``). The law is fixed (it
+        was designed on the design model or the set); its iteration is recomputed on every
+        covered plant, and the certificate's spectral radius and largest singular value are
+        the worst over the design model and those plants.
+
+    Returns
+    -------
+    Certificate
+    """
+    if getattr(law, "nonlinear", False):
+        if plant_set is not None:
+            raise SpecError(f"{law.name} learning is certified locally on the design model only; plant sets "
+                            "(uncertainty) need a linear law", path="uncertainty")
+        return _linearisation_caveats(_newton_certificate(law, problem), problem.loop)
+    nominal = _linearisation_caveats(_certify_one(law, problem), problem.loop)
+    if plant_set is None:
+        return nominal
+    return _certify_set(law, problem, nominal, plant_set)
+
+
+def _newton_certificate(law, problem) -> Certificate:
+    """Newton ILC's local certificate (:func:`optilc.nonlinear.newton_certificate`) as a Certificate.
+
+    The iteration is the linearised error iteration at trial 0, ``M = I - beta J J^{-1}``
+    (``(1 - beta) I`` on the design model for Newton with the structural delay, whose
+    eigenvalues are then known exactly); the lifted fields (first Markov block, condition
+    number) are those of the trial Jacobian, not of a lifted LTI model.
+    """
+    from optilc.analysis.newton import newton_certificate
+
+    local = newton_certificate(law, problem)
+    lifted = problem.lifted(local.delay)
+    exact = law.method == "newton" and local.delay == lifted.relative_degree and np.isfinite(local.spectral_radius)
+    eigenvalues = (np.full(local.window * problem.ny, 1.0 - float(law.beta), dtype=complex) if exact
+                   else np.array([], dtype=complex))
+    sigma = local.max_singular_value
+    result = Convergence(iteration_matrix=None, eigenvalues=eigenvalues, spectral_radius=local.spectral_radius,
+                         max_singular_value=sigma,
+                         transient_peak=1.0 if np.isfinite(sigma) and sigma < 1 else float("nan"),
+                         domain="error", method="local Jacobian (Newton)")
+    return _single_plant_certificate(law, lifted, result, local.statement, eta_ranges=(None, None),
+                                     deadbeat=None, condition=local.condition_number)
+
+
+def _linearisation_caveats(certificate: Certificate, loop) -> Certificate:
+    """Say what a certificate computed on a linear model leaves out of a non-linear loop."""
+    import dataclasses
+
+    notes = []
+    if loop.nonlinear_plant and certificate.convergence.method.startswith("local Jacobian"):
+        notes.append("The plant is non-linear: the analysis below uses the exact Jacobian of its trial map "
+                     "at trial 0; the trials run the non-linear plant.")
+    elif loop.nonlinear_plant:
+        notes.append("The plant is non-linear: this certificate is for its linearisation at the initial "
+                     "state with zero input (exact Jacobians of the one-sample map), a local result; "
+                     "the trials run the non-linear plant.")
+    if getattr(loop, "actuator", None) is not None:
+        notes.append(f"Actuator limits ({loop.actuator.description}) are not covered: the linear analysis "
+                     "holds while they do not bind.")
+    if not notes:
+        return certificate
+    return dataclasses.replace(certificate, statement=" ".join([*notes, certificate.statement]))
+
+
+def _certify_set(law, problem, nominal: Certificate, plant_set) -> Certificate:
+    from dataclasses import replace
+
+    from optilc.simulation.problem import LearningProblem
+
+    if nominal.parameter_iteration is not None:
+        raise SpecError("uncertainty sets are not supported with the parameterised law yet (its parameter "
+                        "iteration is certified on the design model only)", path="uncertainty")
+    rows = [("design model", nominal.spectral_radius, nominal.max_singular_value)]
+    # The law's matrices are those of the design model (built once); each plant's lifted H changes.
+    frequency_only = law.name == "fir" and nominal.convergence.method == "frequency condition"
+    linear = None if frequency_only else law.linear_model(problem)
+    for index, loop in enumerate(plant_set.covered):
+        lifted = LearningProblem(loop=loop, samples=problem.samples).lifted(nominal.delay)
+        result = _law_convergence(law, linear, lifted)
+        rows.append((f"plant {index + 1}: {loop.plant.description}", result.spectral_radius,
+                     result.max_singular_value))
+    rho = max(r[1] for r in rows)
+    sigma = max(r[2] for r in rows)
+    worst = Convergence(iteration_matrix=nominal.convergence.iteration_matrix,
+                        eigenvalues=nominal.convergence.eigenvalues, spectral_radius=rho, max_singular_value=sigma,
+                        transient_peak=nominal.convergence.transient_peak, domain=nominal.convergence.domain,
+                        method=nominal.convergence.method)
+    kind = "covering the whole set" if plant_set.proof else "a sampled set: not a proof for every plant in it"
+    statement = (f"Over the plant set ({plant_set.description}; {kind}) and the design model, {len(rows)} plants: "
+                 f"worst spectral radius {rho:.4g}, worst largest singular value {sigma:.4g}: "
+                 + ("asymptotic convergence on every covered plant" if rho < 1 else
+                    "NOT convergent on every covered plant")
+                 + ("; monotone decrease of the 2-norm on every covered plant." if sigma < 1 else
+                    "; monotone decrease not proven on every covered plant.")
+                 + " On the design model alone: " + nominal.statement.replace(
+                     " No plant-model mismatch is covered by this certificate.", ""))
+    return replace(nominal, convergence=worst, robust=bool(rho < 1), plants=len(rows), per_plant=tuple(rows),
+                   set_description=plant_set.description, nominal=nominal.convergence, statement=statement)
+
+
+def _single_plant_certificate(law, lifted: LiftedSystem, result: Convergence, statement: str, *,
+                              eta_ranges: tuple, deadbeat, condition: float, **extra) -> Certificate:
+    """A design-model-only Certificate; the fields derived from ``lifted`` are filled here."""
+    return Certificate(
+        law=law.name, convergence=result, delay=lifted.delay, relative_degree=lifted.relative_degree,
+        window=lifted.samples, first_markov=lifted.first_markov, eta_range_asymptotic=eta_ranges[0],
+        eta_range_monotone=eta_ranges[1], deadbeat_gain=deadbeat, condition_number=condition, robust=None,
+        plants=1, statement=statement, **extra)
+
+
+def _fir_long_certificate(law, lifted: LiftedSystem) -> Certificate:
+    result = frequency_condition(law, lifted)
+    statement = (f"Long trial ({lifted.samples}-sample window, beyond the dense limit of {DENSE_LIMIT}): the FIR "
+                 f"law's frequency condition max_w |Q (1 - L P)| on the design model is {result.spectral_radius:.4g}"
+                 + (" < 1" if result.spectral_radius < 1 else " >= 1")
+                 + ". This is the condition of the infinite-length trial, not a finite-N proof; no lifted "
+                   "eigenvalues or singular values were computed. No plant-model mismatch is covered by this "
+                   "certificate.")
+    return _single_plant_certificate(
+        law, lifted, result, statement, eta_ranges=(_asymptotic_range(np.linalg.eigvals(lifted.first_markov)), None),
+        deadbeat=None, condition=float("nan"))
+
+
+def _certify_one(law, problem) -> Certificate:
+    if getattr(law, "name", "") == "fir":
+        lifted = problem.lifted(law.init(problem).delay)
+        if is_long(lifted):
+            return _fir_long_certificate(law, lifted)
+    linear = law.linear_model(problem)
+    lifted = linear.lifted
+    square = lifted.ny == lifted.nu
+    try:
+        deadbeat = deadbeat_gain(lifted)
+    except SpecError:
+        deadbeat = None
+    if getattr(law, "name", "") == "parameterised":
+        return _parameterised_certificate(law, problem, linear, deadbeat)
+    if is_long(lifted):
+        return _long_certificate(law, linear, deadbeat)
+    result = convergence(lifted, linear.A, Q=linear.Q)
+    return _single_plant_certificate(law, lifted, result, _statement(result, lifted),
+                                     eta_ranges=_eta_ranges(lifted) if square else (None, None),
+                                     deadbeat=deadbeat, condition=condition_number(lifted))
+
+
+def _eta_ranges(lifted: LiftedSystem) -> tuple:
+    """(asymptotic, monotone) admissible scalar gains of a square lifted model."""
+    return eta_range(lifted), eta_range(lifted, criterion="singular_value")
+
+
+def _parameterised_certificate(law, problem, linear, deadbeat) -> Certificate:
+    lifted = linear.lifted
+    if is_long(lifted):
+        raise SpecError(f"the parameterised law's certificate uses the dense lifted model, limited to "
+                        f"{DENSE_LIMIT} samples x channels; got a {lifted.samples}-sample window",
+                        path="task.samples")
+    iteration = parameter_iteration(law, problem)
+    result = iteration.convergence
+    statement = (
+        f"On the design model (one plant, assumed delay {lifted.delay}, {lifted.samples}-sample window), "
+        f"the unconstrained parameter iteration theta_(k+1) = M theta_k + c of the "
+        f"{iteration.basis_columns}-parameter feed-forward has spectral radius {result.spectral_radius:.4g} "
+        f"and ||M||_2 = {result.max_singular_value:.4g}: the parameters "
+        + ("converge (rho < 1)" if result.asymptotic else "do NOT converge (rho >= 1)")
+        + ", to the fixed point whose error is the limit the basis allows with this target law. "
+        "Bounds on theta, u_ff or its rate are not covered by this linear analysis. "
+        "No plant-model mismatch is covered by this certificate.")
+    return _single_plant_certificate(law, lifted, result, statement,
+                                     eta_ranges=_eta_ranges(lifted) if lifted.ny == lifted.nu else (None, None),
+                                     deadbeat=deadbeat, condition=condition_number(lifted),
+                                     parameter_iteration=iteration)
+
+
+def _long_certificate(law, linear, deadbeat) -> Certificate:
+    lifted = linear.lifted
+    if linear.Q is not None or np.ndim(linear.A) == 2 and np.shape(linear.A) != (lifted.nu, lifted.ny):
+        raise SpecError(
+            f"{law.name} learning on a {lifted.samples}-sample window needs the dense lifted "
+            f"certificate, limited to {DENSE_LIMIT} samples x channels; long-trial certificates "
+            "exist so far only for per-sample gains (p_type): shorten the task or use p_type",
+            path="task.samples")
+    result = long_trial_convergence(lifted, linear.A)
+    square = lifted.ny == lifted.nu
+    asymptotic = _asymptotic_range(np.linalg.eigvals(lifted.first_markov)) if square else None
+    return _single_plant_certificate(law, lifted, result, _statement(result, lifted), eta_ranges=(asymptotic, None),
+                                     deadbeat=deadbeat, condition=float("nan"))
+
+
+def _statement(result: Convergence, lifted: LiftedSystem) -> str:
+    matrix = "I - H A" if result.domain == "error" else "Q (I - A H)"
+    signal = "error" if result.domain == "error" else "feed-forward input"
+    parts = [f"On the design model (one plant, assumed delay {lifted.delay}, relative degree "
+             f"{lifted.relative_degree}, {lifted.samples}-sample window), the trial-to-trial iteration "
+             f"matrix {matrix} has spectral radius {result.spectral_radius:.4g} and largest singular "
+             f"value {result.max_singular_value:.4g}."]
+    if result.asymptotic:
+        parts.append(f"The {signal} converges asymptotically (rho < 1) for any repetitive disturbance.")
+    else:
+        parts.append(f"The {signal} does NOT converge asymptotically (rho >= 1).")
+    if result.monotone:
+        parts.append(f"Its 2-norm decreases monotonically, at least by the factor "
+                     f"{result.max_singular_value:.4g} per trial.")
+    else:
+        parts.append(f"Monotone decrease of the 2-norm is not proven (||M||_2 >= 1); the norm may grow "
+                     f"by up to {result.transient_peak:.4g} before it decays.")
+    if result.domain == "input":
+        parts.append("With a Q-filter the error converges to a non-zero limit (the fixed point).")
+    if lifted.delay > lifted.relative_degree:
+        parts.append("The assumed delay exceeds the relative degree, so H' is not triangular and its "
+                     "eigenvalues (hence rho) can be ill-conditioned: rounding-level changes of the Markov "
+                     "parameters may move them; the largest singular value is the robust figure "
+                     "(see verify.delay_study).")
+    if result.method == "frequency bound":
+        parts.append("(Long trial: the eigenvalues are exact; the singular value is the frequency-"
+                     "response bound sampled on an FFT grid, not the lifted matrix's own norm.)")
+    parts.append("No plant-model mismatch is covered by this certificate.")
+    return " ".join(parts)

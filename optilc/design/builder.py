@@ -1,0 +1,458 @@
+"""From a validated spec to the objects of one design: loop, actual loop, law and task signals.
+
+This is the composition step the CLI runs after :func:`optilc.spec.load`; ``optilc validate``
+stops after it, so every check that needs the built plants (channel counts, CSV lengths,
+expression values) happens here, with the key path of the offending entry.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from optilc.design import plants
+from optilc.errors import SpecError
+from optilc.laws import LearningLaw, LiftedMatrix, PreviousFeedback, PType, QFilter, ZeroPhaseLowPass
+from optilc.simulation.experiment import Disturbances
+from optilc.simulation.loop import TwoDofLoop
+from optilc.spec import expressions as expr
+
+__all__ = ["Design", "build", "build_law", "law_of", "signal_array"]
+
+
+@dataclass(frozen=True, eq=False)
+class Design:
+    """Everything a spec describes, built.
+
+    Attributes
+    ----------
+    spec : DesignSpec
+    loop : TwoDofLoop
+        Design model in its loop.
+    actual_loop : TwoDofLoop or None
+        The same loop around the spec's ``verify.actual`` plant.
+    law : LearningLaw
+    t : (N,) ndarray
+        Sample times, ``k * dt``.
+    reference : (N, ny) ndarray
+    disturbances : Disturbances
+    plant_set : PlantSet or None
+        The uncertainty set (``uncertainty`` section): covered and drawn plants in the loop.
+    synthesis : object or None
+        The convex program's result that produced the law (RobustGain, TargetGain,
+        LiftedDesign, FirDesign), with its own certificate, solver and timing.
+    """
+
+    spec: object
+    loop: TwoDofLoop
+    actual_loop: TwoDofLoop | None
+    law: LearningLaw
+    t: np.ndarray
+    reference: np.ndarray
+    disturbances: Disturbances
+    plant_set: object | None = None
+    synthesis: object | None = None
+
+    @property
+    def trials(self) -> int:
+        return self.spec.verify.trials
+
+
+def build(spec, *, variables: dict[str, float] | None = None, reference_scale: float = 1.0) -> Design:
+    """Build plants, loop, law and signals of a validated :class:`~optilc.spec.DesignSpec`.
+
+    Parameters
+    ----------
+    spec : DesignSpec
+    variables : dict of str to float, optional
+        Task-variable values replacing some of ``task.variables`` (generalisation studies).
+    reference_scale : float
+        Factor on the reference (generalisation studies; 1 for the design itself).
+
+    Raises
+    ------
+    SpecError
+        With the key path, for anything that only shows once the parts are built.
+    """
+    dt = spec.dt
+    values = {**spec.task.variables, **(variables or {})}
+    unknown = set(variables or {}) - set(spec.task.variables)
+    if unknown:
+        raise SpecError(f"expected variables declared in task.variables ({', '.join(spec.task.variables) or 'none'}), "
+                        f"got {', '.join(sorted(unknown))}", path="verify.generalisation.variables")
+    plant = plants.build(spec.plant, dt=dt, path="plant", default_domain="continuous", variables=values)
+    feedback = (None if spec.feedback is None else
+                plants.build(spec.feedback, dt=dt, path="feedback", default_domain="discrete", variables=values))
+    actuator = None
+    if spec.actuator is not None:
+        from optilc.simulation.actuator import Actuator
+
+        actuator = Actuator(lower=spec.actuator.lower, upper=spec.actuator.upper, rate=spec.actuator.rate)
+    try:
+        loop = TwoDofLoop(plant=plant, feedback=feedback, structure=spec.structure, actuator=actuator,
+                          prefilter=_prefilter(spec))
+    except SpecError:
+        raise
+    except ValueError as error:
+        message = str(error)
+        raise (SpecError(message) if message.startswith("actuator") else
+               SpecError(message, path="feedback")) from None
+    actual_loop = None
+    if spec.verify.actual is not None:
+        actual = plants.build(spec.verify.actual, dt=dt, path="verify.actual", default_domain="continuous",
+                              variables=values)
+        if (actual.nu, actual.ny) != (plant.nu, plant.ny):
+            raise SpecError(f"expected a plant with {plant.nu} input(s) and {plant.ny} output(s) like "
+                            f"the design model, got {actual.nu} and {actual.ny}", path="verify.actual")
+        actual_loop = loop.with_plant(actual)
+    samples = spec.task.samples
+    t = dt * np.arange(samples)
+    base = spec.base_dir
+    reference = reference_scale * signal_array(spec.task.reference, t=t, channels=plant.ny, path="task.reference",
+                                               base_dir=base)
+    disturbance = spec.task.disturbance
+    disturbances = Disturbances(
+        output=None if disturbance.output is None else signal_array(
+            disturbance.output, t=t, channels=plant.ny, path="task.disturbance.output", base_dir=base),
+        input=None if disturbance.input is None else signal_array(
+            disturbance.input, t=t, channels=plant.nu, path="task.disturbance.input", base_dir=base),
+        noise_std=spec.verify.noise.output_std, seed=spec.verify.noise.seed,
+        output_varying_std=spec.verify.noise.output_disturbance_std,
+        input_varying_std=spec.verify.noise.input_disturbance_std,
+        varying_pole=spec.verify.noise.disturbance_pole)
+    from optilc.design.plant_sets import build_plant_set
+
+    plant_set = build_plant_set(spec, loop, variables=values)
+    law, synthesis = law_of(spec.learning, spec=spec, loop=loop, plant_set=plant_set, t=t, reference=reference,
+                            variables=values, disturbances=disturbances)
+    return Design(spec=spec, loop=loop, actual_loop=actual_loop, law=law, t=t, reference=reference,
+                  disturbances=disturbances, plant_set=plant_set, synthesis=synthesis)
+
+
+def law_of(learning, *, spec, loop: TwoDofLoop, plant_set, t: np.ndarray, reference: np.ndarray,
+           variables: dict[str, float], disturbances: Disturbances | None = None, path: str = "learning"):
+    """The law of one learning section, synthesised or built, checked on the design loop.
+
+    Parameters
+    ----------
+    learning : LearningSpec
+        ``spec.learning`` or one entry of ``spec.compare``.
+    path : str
+        Key path of the section (``"learning"`` or ``"compare[1]"``): errors are reported there.
+
+    Returns
+    -------
+    (LearningLaw, result or None)
+        The law and its synthesis result (None for laws that are given, not synthesised).
+    """
+    samples = t.size
+    try:
+        synthesis = None
+        if _synthesised(learning):
+            try:
+                law, synthesis = synthesise_law(learning, loop=loop, plant_set=plant_set, samples=samples)
+            except SpecError as error:
+                if error.path:
+                    raise
+                raise SpecError(error.message, path="learning") from None
+        else:
+            law = build_law(learning, base_dir=spec.base_dir, t=t, dt=spec.dt, reference=reference,
+                            variables=variables)
+        _check_law(law, loop, samples, reference=reference, disturbances=disturbances)
+    except SpecError as error:
+        if path == "learning":
+            raise
+        if (error.path or "").startswith("learning"):
+            raise SpecError(error.message, path=path + error.path[len("learning"):]) from None
+        if error.path is None and error.message.startswith("learning."):  # the path is in the message
+            raise SpecError(path + error.message[len("learning"):]) from None
+        raise
+    return law, synthesis
+
+
+def _prefilter(spec):
+    """The spec's set-point pre-filter (None: the loop's default, or the feed-forward structure)."""
+    if spec.prefilter is None:
+        return None
+    from optilc.models.prefilter import LeadLagPrefilter
+
+    q = spec.prefilter
+    return LeadLagPrefilter(alpha=q.alpha, beta=q.beta, gain=q.gain, method=q.method)
+
+
+def _synthesised(learning) -> bool:
+    """Laws whose gains come from a convex program (or a closed form) on the design model or set."""
+    return learning.law in ("robust_eta", "target", "fir", "norm_optimal", "constrained") or (
+        learning.law == "lifted" and learning.structure is not None)
+
+
+def synthesise_law(learning, *, loop: TwoDofLoop, plant_set, samples: int):
+    """Synthesise the law a ``learning`` section asks for, on the design loop and the plant set.
+
+    Returns
+    -------
+    (LearningLaw, result or None)
+        The law, and the synthesis result (None for the norm-optimal laws, which are closed
+        forms of the design model).
+    """
+    from optilc.laws import PType
+    from optilc.simulation.problem import LearningProblem
+
+    nominal = LearningProblem(loop=loop, samples=samples)
+    delay = nominal.relative_degree if learning.delay is None else learning.delay
+    covered = [] if plant_set is None else [LearningProblem(loop=other, samples=samples) for other in plant_set.covered]
+    problems = [nominal, *covered]
+    law_name = learning.law
+    if law_name == "norm_optimal":
+        from optilc.laws.norm_optimal import NormOptimal
+
+        return NormOptimal(qe=learning.qe, s=learning.s, r=learning.r, delay=learning.delay), None
+    if law_name == "constrained":
+        from optilc.laws.constrained import ConstrainedNormOptimal
+
+        b = learning.bounds
+        return ConstrainedNormOptimal(
+            qe=learning.qe, s=learning.s, r=learning.r, delay=learning.delay,
+            u_ff_lower=None if b.u_ff is None else b.u_ff.lower, u_ff_upper=None if b.u_ff is None else b.u_ff.upper,
+            rate_max=b.rate, total_lower=None if b.total is None else b.total.lower,
+            total_upper=None if b.total is None else b.total.upper), None
+    if law_name == "robust_eta":
+        from optilc.synthesis.robust import robust_eta
+
+        vertices = [problem.lifted(delay).first_markov for problem in problems]
+        result = robust_eta(vertices, objective=learning.objective)
+        return PType(eta=np.asarray(result.eta), delay=learning.delay), result
+    if law_name == "target":
+        from optilc.synthesis.robust import design_target, eta_from_target
+
+        hhat = nominal.lifted(delay).first_markov
+        sigma_m = 0.0 if plant_set is None or plant_set.sigma_m is None else plant_set.sigma_m
+        if learning.F is not None:
+            F = np.asarray(learning.F, dtype=float) * (np.eye(hhat.shape[0]) if np.ndim(learning.F) == 0 else 1)
+            result = eta_from_target(hhat, F, sigma_m=sigma_m)
+        else:
+            result = design_target(hhat, sigma_m=sigma_m, noise_weight=learning.design.noise_weight,
+                                   structure=learning.design.structure)
+        return PType(eta=np.asarray(result.eta), delay=learning.delay), result
+    if law_name == "lifted":
+        from optilc.laws import LiftedMatrix
+        from optilc.synthesis.lifted import lifted_matrix
+
+        lifted = [problem.lifted(delay) for problem in problems]
+        result = lifted_matrix([item.H for item in lifted], structure=learning.structure,
+                               bandwidth=learning.bandwidth, noise_weight=learning.noise_weight,
+                               block=(loop.learned_channels, loop.ny))
+        return LiftedMatrix(A=np.asarray(result.A), delay=learning.delay), result
+    if law_name == "fir":
+        from optilc.laws.fir import FirLaw
+        from optilc.laws.q_filter import ZeroPhaseLowPass
+        from optilc.synthesis.fir import fir_filter
+
+        q = None if learning.q_filter is None else ZeroPhaseLowPass(cutoff=learning.q_filter.cutoff,
+                                                                     order=learning.q_filter.order)
+        result = fir_filter([problem.lifted(delay) for problem in problems], taps_before=learning.taps_before,
+                            taps_after=learning.taps_after, frequencies=learning.frequencies, q_filter=q)
+        return FirLaw(taps=np.asarray(result.taps), taps_before=result.taps_before, q=q, delay=learning.delay), result
+    raise SpecError(f"unknown synthesised law {law_name!r}", path="learning.law")
+
+
+def _check_law(law: LearningLaw, loop: TwoDofLoop, samples: int, *, reference: np.ndarray | None = None,
+               disturbances: Disturbances | None = None) -> None:
+    """Initialise the law once on the design loop, so ``validate`` catches what ``design`` would."""
+    from optilc.errors import DimensionError
+    from optilc.simulation.problem import LearningProblem
+
+    problem = LearningProblem(loop=loop, samples=samples, reference=reference, disturbances=disturbances)
+    if problem.relative_degree >= samples:
+        raise SpecError(f"expected more samples than the loop's relative degree "
+                        f"{problem.relative_degree}, got {samples}", path="task.samples")
+    try:
+        law.init(problem)
+    except DimensionError as error:
+        message = str(error)
+        raise (SpecError(message) if message.startswith("learning.") else
+               SpecError(message, path="learning")) from None
+
+
+def build_law(learning, *, base_dir: Path, t: np.ndarray | None = None, dt: float | None = None,
+              reference: np.ndarray | None = None, variables: dict[str, float] | None = None) -> LearningLaw:
+    """The learning law a ``learning:`` section names.
+
+    ``t``, ``dt``, ``reference`` (N, ny) and ``variables`` are the task the basis regressors of a
+    parameterised law are built on (unused by the other laws).
+    """
+    if learning.law == "parameterised":
+        return _parameterised_law(learning, base_dir=base_dir, t=t, dt=dt, reference=reference,
+                                  variables=variables or {})
+    if learning.law == "p_type":
+        return PType(eta=_plain_gain(learning.eta), delay=learning.delay)
+    if learning.law == "previous_feedback":
+        return PreviousFeedback(gain=learning.gain, shift=learning.shift, delay=learning.delay)
+    if learning.law == "q_filter":
+        q = ZeroPhaseLowPass(cutoff=learning.q_filter.cutoff, order=learning.q_filter.order)
+        return QFilter(q=q, gp=_plain_gain(learning.gp), gd=_plain_gain(learning.gd), delay=learning.delay)
+    if learning.law == "lifted":
+        if isinstance(learning.A, tuple):
+            A = np.asarray(learning.A, dtype=float)
+        else:
+            A = _read_csv_matrix(learning.A, base_dir=base_dir, path="learning.A")
+        return LiftedMatrix(A=A, delay=learning.delay)
+    if learning.law == "newton":
+        from optilc.laws.newton import NewtonIlc
+
+        return NewtonIlc(beta=learning.beta, method=learning.method, regularisation=learning.regularisation,
+                         delay=learning.delay, tolerance=learning.tolerance, max_iterations=learning.max_iterations)
+    raise SpecError(f"unknown law {learning.law!r}", path="learning.law")
+
+
+def _parameterised_law(learning, *, base_dir, t, dt, reference, variables) -> LearningLaw:
+    from optilc.laws.least_squares import FitBounds
+    from optilc.laws.parameterised import Parameterised
+    from optilc.models import basis
+
+    target = build_law(learning.target, base_dir=base_dir)
+    regressors = tuple(_regressor(entry, path=f"learning.basis[{i}]") for i, entry in enumerate(learning.basis))
+    context = basis.BasisContext(t=t, dt=dt, reference=reference[:, 0], variables=dict(variables))
+    columns = 0
+    for index, regressor in enumerate(regressors):  # one by one, so an error names its entry
+        try:
+            columns += basis.basis_matrix([regressor], context).shape[1]
+        except SpecError as error:
+            raise SpecError(error.message, path=error.path or f"learning.basis[{index}]") from None
+    bounds = None
+    b = learning.bounds
+    if b is not None and (b.theta is not None or b.u is not None or b.rate is not None):
+        bounds = FitBounds(
+            theta_lower=_bound(b.theta.lower if b.theta else None, columns),
+            theta_upper=_bound(b.theta.upper if b.theta else None, columns),
+            u_lower=None if b.u is None else _plain_bound(b.u.lower),
+            u_upper=None if b.u is None else _plain_bound(b.u.upper),
+            rate_max=b.rate, dt=dt)
+        if not bounds.groups():
+            bounds = None
+    return Parameterised(target=target, regressors=regressors, context=context, bounds=bounds,
+                         regularisation=learning.regularisation)
+
+
+def _bound(value, size: int):
+    if value is None:
+        return None
+    array = np.broadcast_to(np.asarray(value, dtype=float), (size,)) if np.ndim(value) == 0 else np.asarray(value)
+    if array.shape != (size,):
+        raise SpecError(f"expected one bound per basis column ({size}), got {array.size}",
+                        path="learning.bounds.theta")
+    return np.array(array, dtype=float)
+
+
+def _plain_bound(value):
+    return None if value is None else np.asarray(value, dtype=float)
+
+
+#: Spec regressor kind -> (basis class name, spec field -> constructor keyword).
+_REGRESSORS = {
+    "constant": ("Constant", {}),
+    "polynomial": ("Polynomial", {"degree": "degree", "include_constant": "include_constant"}),
+    "exponential": ("Exponential", {"rate": "rate"}),
+    "power_exponential": ("PowerExponential", {"power": "power", "rate": "rate"}),
+    "gaussian": ("Gaussian", {"centres": "centres", "width": "width"}),
+    "bspline": ("BSpline", {"knots": "knots", "degree": "degree"}),
+    "fourier": ("Fourier", {"frequencies": "frequencies"}),
+    "reference": ("Reference", {"derivative": "derivative"}),
+    "expression": ("UserExpression", {"expression": "text"}),
+    "filter": ("FilterRegressor", {"poles": "poles", "numerator_order": "numerator_order"}),
+}
+
+
+def _regressor(entry, *, path: str):
+    from optilc.models import basis
+
+    class_name, fields = _REGRESSORS[entry.kind]
+    arguments = {keyword: getattr(entry, field) for field, keyword in fields.items()}
+    try:
+        if entry.kind == "filter":
+            arguments["poles"] = tuple(complex(p.replace(" ", "")) if isinstance(p, str) else p
+                                       for p in entry.poles)
+        return getattr(basis, class_name)(**arguments, scale_by=entry.scale_by)
+    except SpecError as error:
+        raise SpecError(error.message, path=path) from None
+    except ValueError as error:
+        raise SpecError(str(error), path=path) from None
+
+
+def _plain_gain(gain):
+    return gain if isinstance(gain, float) else np.asarray(gain, dtype=float)
+
+
+def signal_array(value, *, t: np.ndarray, channels: int, path: str, base_dir: Path) -> np.ndarray:
+    """(N, channels) array of a spec signal: number, expression, CSV, or a list per channel."""
+    if isinstance(value, (list, tuple)):
+        if len(value) != channels:
+            raise SpecError(f"expected {channels} signal(s), one per channel, got a list of {len(value)}",
+                            path=path)
+        columns = [_one_signal(v, t=t, path=f"{path}[{i}]", base_dir=base_dir) for i, v in enumerate(value)]
+        return np.column_stack(columns)
+    if channels != 1 and not isinstance(value, float):
+        raise SpecError(f"expected a list of {channels} signals (one per channel), got one signal", path=path)
+    return np.tile(_one_signal(value, t=t, path=path, base_dir=base_dir)[:, None], (1, channels))
+
+
+def _one_signal(value, *, t: np.ndarray, path: str, base_dir: Path) -> np.ndarray:
+    if isinstance(value, float):
+        return np.full(t.shape, value)
+    if isinstance(value, expr.Expression):
+        try:
+            return value.evaluate(t=t, k=np.arange(t.size, dtype=float))
+        except SpecError as error:
+            raise SpecError(error.message, path=path) from None
+    return _read_csv_column(value, samples=t.size, base_dir=base_dir, path=path)
+
+
+def _csv_path(source, *, base_dir: Path, path: str) -> Path:
+    file = (base_dir / source.csv).resolve()
+    if not file.is_file():
+        raise SpecError(f"expected a CSV file relative to the spec, got {source.csv!r} (no such file: {file})",
+                        path=f"{path}.csv")
+    return file
+
+
+def _read_csv_column(source, *, samples: int, base_dir: Path, path: str) -> np.ndarray:
+    import csv
+
+    file = _csv_path(source, base_dir=base_dir, path=path)
+    skip = source.skip_header
+    index = source.column
+    if isinstance(source.column, str):
+        with file.open(newline="", encoding="utf-8") as handle:
+            rows = list(csv.reader(handle))
+        header = [name.strip() for name in rows[skip]] if len(rows) > skip else []
+        if source.column not in header:
+            raise SpecError(f"expected one of the CSV header's columns {', '.join(header) or '(none)'}, "
+                            f"got {source.column!r}", path=f"{path}.column")
+        index, skip = header.index(source.column), skip + 1
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # an empty file: reported below
+            table = np.loadtxt(file, delimiter=",", skiprows=skip, ndmin=2)
+    except ValueError as error:
+        raise SpecError(f"expected numbers in {file.name}: {error}", path=f"{path}.csv") from None
+    if not 0 <= index < table.shape[1]:
+        raise SpecError(f"expected a column index from 0 to {table.shape[1] - 1}, got {index}",
+                        path=f"{path}.column")
+    column = table[:, index]
+    if column.size != samples:
+        raise SpecError(f"expected {samples} values (task.samples), got {column.size} in {file.name}", path=path)
+    if not np.all(np.isfinite(column)):
+        raise SpecError(f"expected finite numbers, got NaN or inf in {file.name}", path=path)
+    return column
+
+
+def _read_csv_matrix(source, *, base_dir: Path, path: str) -> np.ndarray:
+    file = _csv_path(source, base_dir=base_dir, path=path)
+    try:
+        matrix = np.loadtxt(file, delimiter=",", skiprows=source.skip_header, ndmin=2)
+    except ValueError as error:
+        raise SpecError(f"cannot read a numeric matrix from {file.name}: {error}", path=path) from None
+    return matrix

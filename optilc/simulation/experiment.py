@@ -1,0 +1,148 @@
+"""The experiment: one generic trial loop for every learning law (DESIGN.md data flow).
+
+``run(loop, law, reference=..., trials=...)`` simulates trial 0 with the initial feed-forward,
+then asks the law for the next feed-forward after every trial. The law is initialised on the
+*design* loop; the trials run on ``actual`` (another plant in the same loop) when given, which
+is how plant-model mismatch is verified.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from optilc.errors import DimensionError, SpecError
+from optilc.simulation.disturbances import Disturbances
+from optilc.simulation.loop import TrialRecord, TwoDofLoop, _as_signal
+from optilc.simulation.problem import LearningProblem
+
+__all__ = ['Disturbances', 'History', 'run']
+
+
+
+@dataclass(frozen=True)
+class History:
+    """Signals of every trial, trial 0 first (before any learning).
+
+    Attributes
+    ----------
+    t : (N,) ndarray
+        Sample times in seconds.
+    reference : (N, ny) ndarray
+    trials : tuple of TrialRecord
+        ``trials[k]`` is trial k; there are ``learning trials + 1`` of them.
+    law : str
+        Name of the learning law.
+    actual : bool
+        True when the trials ran on a plant other than the design model.
+    params : tuple of (dict or None)
+        ``params[k]``: what the law had learned for trial k beyond u_ff (e.g. ``theta`` of a
+        parameterised feed-forward), from ``law.state``; None for laws without such state.
+    """
+
+    t: np.ndarray
+    reference: np.ndarray
+    trials: tuple[TrialRecord, ...]
+    law: str
+    actual: bool = False
+    params: tuple = ()
+
+    def stack(self, name: str) -> np.ndarray:
+        """(trials+1, N, channels) array of one signal (``y``, ``e``, ``u_ff``, ``u_fb``, ...)."""
+        return np.stack([getattr(trial, name) for trial in self.trials])
+
+    @property
+    def y(self) -> np.ndarray:
+        return self.stack("y")
+
+    @property
+    def e(self) -> np.ndarray:
+        return self.stack("e")
+
+    @property
+    def u_ff(self) -> np.ndarray:
+        return self.stack("u_ff")
+
+    @property
+    def u_fb(self) -> np.ndarray:
+        return self.stack("u_fb")
+
+    @property
+    def error_norm(self) -> np.ndarray:
+        """(trials+1,) 2-norm of each trial's error vector (all samples and channels)."""
+        return np.linalg.norm(self.e.reshape(len(self.trials), -1), axis=1)
+
+    @property
+    def error_rms(self) -> np.ndarray:
+        """(trials+1,) root-mean-square error per trial."""
+        return np.sqrt(np.mean(self.e.reshape(len(self.trials), -1) ** 2, axis=1))
+
+    @property
+    def error_max(self) -> np.ndarray:
+        """(trials+1,) largest absolute error per trial."""
+        return np.max(np.abs(self.e.reshape(len(self.trials), -1)), axis=1)
+
+    @property
+    def feedback_norm(self) -> np.ndarray:
+        """(trials+1,) 2-norm of each trial's feedback input."""
+        return np.linalg.norm(self.u_fb.reshape(len(self.trials), -1), axis=1)
+
+
+def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
+        actual: TwoDofLoop | None = None, disturbances: Disturbances | None = None,
+        u0: np.ndarray | None = None, progress: bool = False) -> History:
+    """Run ``trials`` learning trials after trial 0 and return their History.
+
+    Parameters
+    ----------
+    loop : TwoDofLoop
+        Design model: the law is initialised on it.
+    law : LearningLaw
+        Any object with ``init(problem)`` and ``update(workspace, u, e, trial=...)``.
+    reference : (N,) or (N, ny) ndarray
+        Desired output, sample i at time ``i * loop.dt``.
+    trials : int
+        Number of learning updates (the History has trials + 1 trials).
+    actual : TwoDofLoop, optional
+        Loop the trials run on (default the design loop).
+    disturbances : Disturbances, optional
+        Repetitive disturbances and seeded measurement noise.
+    u0 : (N, nu) ndarray, optional
+        Feed-forward of trial 0 (default zero).
+    progress : bool
+        Print one line per trial on stderr.
+
+    Returns
+    -------
+    History
+    """
+    if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 0:
+        raise SpecError(f"trials: expected a non-negative integer, got {trials!r}")
+    reference = _as_signal(reference, None, loop.ny, "reference")
+    samples = reference.shape[0]
+    disturbances = disturbances or Disturbances()
+    plant_loop = actual or loop
+    if (plant_loop.nu, plant_loop.ny, plant_loop.learned_channels) != (loop.nu, loop.ny, loop.learned_channels) \
+            or abs(plant_loop.dt - loop.dt) > 1e-12 * loop.dt:
+        raise DimensionError("the actual loop must have the design loop's channels, structure and sample time")
+    workspace = law.init(LearningProblem(loop=loop, samples=samples, reference=reference,
+                                         disturbances=disturbances))
+    channels = loop.learned_channels
+    u = np.zeros((samples, channels)) if u0 is None else _as_signal(u0, samples, channels, "u0").copy()
+    rng = np.random.default_rng(disturbances.seed)
+    records, params = [], []
+    for k in range(trials + 1):
+        params.append(law.state(workspace) if hasattr(law, "state") else None)
+        noise, output, inputs = disturbances.trial_signals(rng, samples, loop.ny, loop.nu)
+        record = plant_loop.simulate(u, reference, output_disturbance=output, input_disturbance=inputs,
+                                     noise=noise)
+        records.append(record)
+        if progress:
+            print(f"optilc: trial {k:3d}: error norm {np.linalg.norm(record.e):.4e}", file=sys.stderr)
+        if k < trials:
+            u = law.update(workspace, u, record.e_measured, trial=record)
+    t = loop.dt * np.arange(samples)
+    return History(t=t, reference=reference, trials=tuple(records), law=law.name,
+                   actual=actual is not None, params=tuple(params))
