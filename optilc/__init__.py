@@ -11,7 +11,7 @@ Heavy libraries (python-control, CasADi, matplotlib) are imported where they are
 from optilc import _deprecated
 from optilc._version import __version__
 from optilc.analysis.certificate import Certificate, certify
-from optilc.analysis.convergence import (
+from optilc.analysis.lifted_iteration import (
     Convergence,
     EtaRange,
     condition_number,
@@ -20,9 +20,9 @@ from optilc.analysis.convergence import (
     eta_range,
     fixed_point,
 )
-from optilc.analysis.gain_bounds import GainBounds, gain_bounds
 from optilc.analysis.newton import NewtonCertificate, newton_certificate
 from optilc.analysis.noise import NoiseCovariance, noise_covariance
+from optilc.analysis.nonlinear_gains import GainBounds, gain_bounds
 from optilc.errors import DimensionError, InfeasibleDesign, OptilcError, SolverFailure, SpecError
 from optilc.laws import (
     LearningLaw,

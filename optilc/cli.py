@@ -205,7 +205,7 @@ def _gain_bounds(built, history, progress):
     """[SA] 5.4.2 gain bounds along the design-model trials of a non-linear loop (None for LTI loops)."""
     if not built.loop.nonlinear:
         return None
-    from optilc.analysis.gain_bounds import gain_bounds
+    from optilc.analysis.nonlinear_gains import gain_bounds
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UserWarning)
@@ -224,7 +224,7 @@ def _trajectory_iterations(built, problem, history, progress):
     """A linear law's iteration linearised along the design-model trials of a non-linear loop."""
     if not built.loop.nonlinear or getattr(built.law, "nonlinear", False) or built.law.name == "parameterised":
         return None
-    from optilc.analysis.trajectory_iterations import trajectory_iterations
+    from optilc.analysis.along_trials import trajectory_iterations
 
     along = trajectory_iterations(built.law, problem, history)
     if along is not None:
@@ -254,10 +254,10 @@ def _generalisation(loaded, built, history, progress) -> tuple:
     study = loaded.verify.generalisation
     if study is None:
         return ()
-    from optilc.studies import generalisation as studies
+    from optilc.studies import generalisation
 
-    results = studies.generalisation(loaded, history.params[-1]["theta"], scales=study.scales or (),
-                                     variables=study.variables)
+    results = generalisation(loaded, history.params[-1]["theta"], scales=study.scales or (),
+                            variables=study.variables)
     for result in results:
         progress(f"generalisation, {result.label}: error 2-norm {result.error_norm:.4g} "
                  f"(without feed-forward {result.baseline_error_norm:.4g})")

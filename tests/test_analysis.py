@@ -139,7 +139,7 @@ def test_unknown_criterion():
 def test_long_trial_certificate_bounds_the_dense_one():
     # Frequency-response bound: ||I - eta H||_2 <= max_w |1 - eta G(w)| (Toeplitz section of the
     # symbol), and the eigenvalues are exact. Reference: the dense lifted matrix at N = 150.
-    from optilc.analysis.convergence import long_trial_convergence
+    from optilc.analysis.lifted_iteration import long_trial_convergence
 
     markov = np.concatenate([[0.0], 0.3 * 0.95 ** np.arange(400) * np.cos(0.2 * np.arange(400))])
     lifted = lift(markov, 150)
@@ -156,7 +156,7 @@ def test_long_trial_certificate_bounds_the_dense_one():
 
 
 def test_long_trial_certificate_needs_the_true_delay():
-    from optilc.analysis.convergence import long_trial_convergence
+    from optilc.analysis.lifted_iteration import long_trial_convergence
 
     with pytest.raises(SpecError, match="learning.delay: the long-trial certificate needs"):
         long_trial_convergence(lift(MARKOV, 20, delay=2), 1.0)

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from optilc.analysis.certificate import certify
-from optilc.analysis.gain_bounds import gain_bounds
+from optilc.analysis.nonlinear_gains import gain_bounds
 from optilc.design.builder import build
 from optilc.errors import SpecError
 from optilc.simulation import experiment as ilc
@@ -170,7 +170,7 @@ def test_validate_lists_every_law():
 
 def test_trajectory_iterations_along_the_tank_trials(tank):
     """rho and ||I - J_k A|| at trial 0 from a finite-difference Jacobian of loop.simulate (not AD)."""
-    from optilc.analysis.trajectory_iterations import trajectory_iterations
+    from optilc.analysis.along_trials import trajectory_iterations
 
     built, (p_type, _) = tank
     problem = ilc.LearningProblem(loop=built.loop, samples=built.t.size, reference=built.reference,
@@ -198,7 +198,7 @@ def test_trajectory_iterations_along_the_tank_trials(tank):
 @pytest.mark.parametrize("learning", ["{law: p_type, eta: 2}", "{law: q_filter, gp: 2, q_filter: {cutoff: 0.3}}"])
 def test_trajectory_iterations_of_an_lti_ode_equal_the_certificate(learning):
     """For an LTI plant written as an ode, J_k = H at every trial: the numbers are the certificate's."""
-    from optilc.analysis.trajectory_iterations import trajectory_iterations
+    from optilc.analysis.along_trials import trajectory_iterations
 
     text = f"""
 name: lti-ode

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from optilc.analysis.certificate import certify
-from optilc.analysis.gain_bounds import gain_bounds
 from optilc.analysis.newton import newton_certificate
+from optilc.analysis.nonlinear_gains import gain_bounds
 from optilc.errors import SpecError
 from optilc.laws.newton import NewtonIlc
 from optilc.laws.p_type import PType

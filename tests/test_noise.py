@@ -315,8 +315,8 @@ def test_measurement_noise_only_keeps_the_noise_study_numbers():
 
     from optilc import Disturbances, PType, run, spec
     from optilc.design.builder import build
-    from optilc.studies.generalisation import noise_study
     from optilc.studies.monte_carlo import monte_carlo_study
+    from optilc.studies.task_generalisation import noise_study
 
     built = build(spec.load(DESIGNS / "noise_study.yaml"))
     loop = built.loop

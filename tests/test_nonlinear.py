@@ -7,7 +7,7 @@ from functools import lru_cache
 import numpy as np
 import pytest
 
-from optilc.analysis.gain_bounds import gain_bounds
+from optilc.analysis.nonlinear_gains import gain_bounds
 from optilc.errors import SpecError
 from optilc.models.linear import from_state_space, from_transfer_function
 from optilc.models.ode import OdePlant

@@ -7,7 +7,7 @@ import pytest
 
 import optilc
 from optilc import LearningProblem, fixed_point
-from optilc.analysis.convergence import expand_gain
+from optilc.analysis.lifted_iteration import expand_gain
 from optilc.errors import SpecError
 from optilc.laws.norm_optimal import NormOptimal
 

@@ -16,7 +16,7 @@ from optilc.errors import SpecError
 from optilc.laws.least_squares import FitBounds
 from optilc.laws.parameterised import Parameterised
 from optilc.models.basis import BasisContext, Constant, Exponential, PowerExponential
-from optilc.studies.generalisation import generalisation
+from optilc.studies.task_generalisation import generalisation
 from tests.conftest import DESIGNS
 
 N = 60

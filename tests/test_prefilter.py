@@ -342,7 +342,7 @@ def test_noise_study_in_the_prefilter_structure():
     (mean of the last 5 trials) against 0.01703. Tolerance 3 %: the mean of per-run RMS values is
     slightly below the root of the mean square (Jensen), and the Monte Carlo spread is ~0.5 %.
     """
-    from optilc.studies.generalisation import noise_study
+    from optilc.studies.task_generalisation import noise_study
 
     text = SPEC.replace('task: {samples: 30, reference: "1 - exp(-2*t)"}',
                         'task: {samples: 100, reference: "1 - exp(-2*t)"}')

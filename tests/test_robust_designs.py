@@ -128,7 +128,7 @@ def test_noise_study_matches_the_predicted_stationary_covariance():
     # Carlo: 120 seeded runs; the mean square over the stationary trials 15..25 estimates
     # trace(Sigma_e)/n with a relative standard error of about 1 % (6000+ correlated samples per
     # trial); 4 % tolerance. W = std^2 I instead would predict 11 % less: the test tells them apart.
-    from optilc.studies.generalisation import noise_study
+    from optilc.studies.task_generalisation import noise_study
 
     built = build(spec.load(DESIGNS / "noise_study.yaml"))
     study = noise_study(built, runs=120)

@@ -1,8 +1,9 @@
 """Analysis that runs no trial: convergence, certificates, gain ranges, noise covariance, Markov estimation
 from recorded data, gain bounds and linearisations of non-linear loops."""
 
+from optilc.analysis.along_trials import TrajectoryIterations, trajectory_iterations
 from optilc.analysis.certificate import Certificate, ParameterIteration, certify, parameter_iteration
-from optilc.analysis.convergence import (
+from optilc.analysis.lifted_iteration import (
     Convergence,
     EtaRange,
     block_triangular_eigenvalues,
@@ -17,12 +18,11 @@ from optilc.analysis.convergence import (
     long_trial_convergence,
     transient_peak,
 )
-from optilc.analysis.gain_bounds import GainBounds, gain_bounds
 from optilc.analysis.markov_estimation import MarkovEstimate, convolution_regressor, estimate_markov
 from optilc.analysis.newton import NewtonCertificate, newton_certificate
 from optilc.analysis.noise import NoiseCovariance, ar1_covariance, noise_covariance
+from optilc.analysis.nonlinear_gains import GainBounds, gain_bounds
 from optilc.analysis.prefilter import conditioning
-from optilc.analysis.trajectory_iterations import TrajectoryIterations, trajectory_iterations
 from optilc.models.lifted import DENSE_LIMIT
 
 __all__ = [

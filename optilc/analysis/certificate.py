@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optilc.analysis.convergence import (
+from optilc.analysis.lifted_iteration import (
     Convergence,
     EtaRange,
     _asymptotic_range,

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optilc.analysis.convergence import block_triangular_eigenvalues, expand_gain
+from optilc.analysis.lifted_iteration import block_triangular_eigenvalues, expand_gain
 from optilc.errors import DimensionError, SolverFailure, SpecError
 from optilc.models.lifted import DENSE_LIMIT, LiftedSystem, is_long
 
@@ -104,7 +104,7 @@ def noise_covariance(H, A, W, *, Q=None, block: tuple[int, int] | None = None) -
         Lifted Q-filter.
     block : (nu, ny), optional
         Channel counts for a plain matrix H (read from a LiftedSystem; inferred as in
-        :func:`optilc.analysis.convergence` otherwise).
+        :func:`optilc.analysis.lifted_iteration` otherwise).
 
     Returns
     -------
@@ -197,7 +197,7 @@ def _lifted_matrix(H, A, block):
             f"the noise covariance uses dense lifted matrices, limited to {DENSE_LIMIT} "
             f"rows and columns; got H of shape {H.shape}", path="task.samples")
     if block is None:
-        # As optilc.analysis.convergence: a 2-D gain smaller than the lifted A is a per-sample block.
+        # As optilc.analysis.lifted_iteration: a 2-D gain smaller than the lifted A is a per-sample block.
         a_shape = np.shape(A)
         block = a_shape if len(a_shape) == 2 and a_shape[0] < H.shape[1] else (1, 1)
     return H, tuple(block)

@@ -638,7 +638,7 @@ def _parameterised_section(design, certificate, run: Verification, generalisatio
 
 def _gain_sweep(design, certificate):
     """rho and ||.||_2 of I - eta H over a range of scalar eta (scalar P-type laws only)."""
-    from optilc.analysis.convergence import block_triangular_eigenvalues
+    from optilc.analysis.lifted_iteration import block_triangular_eigenvalues
     from optilc.models.lifted import is_long
     from optilc.simulation.problem import LearningProblem
 

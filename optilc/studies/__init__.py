@@ -4,10 +4,10 @@ generalisation, comparison of laws and the robot study."""
 from optilc.studies.assessment import Assessment, assess
 from optilc.studies.comparison import Scheme, compare_laws, trials_to_reach
 from optilc.studies.delay import DelayCase, DelayStudy, delay_study, delay_study_of_design
-from optilc.studies.generalisation import GeneralisationResult, NoiseStudy, generalisation, noise_study
 from optilc.studies.identification import IdentificationStudy, identification_study
 from optilc.studies.monte_carlo import MonteCarloStudy, NoisePrediction, monte_carlo_study, predict_noise
 from optilc.studies.robot import RobotStudy
+from optilc.studies.task_generalisation import GeneralisationResult, NoiseStudy, generalisation, noise_study
 
 __all__ = [
     "Assessment", "DelayCase", "DelayStudy", "GeneralisationResult", "IdentificationStudy", "MonteCarloStudy",

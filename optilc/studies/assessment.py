@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from optilc.analysis.certificate import parameter_iteration
-from optilc.analysis.convergence import expand_gain, fixed_point
+from optilc.analysis.lifted_iteration import expand_gain, fixed_point
 from optilc.errors import SpecError
 from optilc.models.lifted import is_long
 

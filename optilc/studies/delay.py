@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optilc.analysis.convergence import EtaRange, block_triangular_eigenvalues, eta_range
+from optilc.analysis.lifted_iteration import EtaRange, block_triangular_eigenvalues, eta_range
 from optilc.errors import SpecError
 from optilc.models.lifted import DENSE_LIMIT, is_long
 
@@ -335,7 +335,7 @@ def _far_end(r: EtaRange) -> float:
 
 def _asymptotic_spread(H: np.ndarray, size: int, nominal: EtaRange, *, triangular: bool) -> tuple:
     """(min, max) of the asymptotic range's far end over round-off-level changes of H'."""
-    from optilc.analysis.convergence import _asymptotic_range
+    from optilc.analysis.lifted_iteration import _asymptotic_range
 
     end = _far_end(nominal)
     if triangular:

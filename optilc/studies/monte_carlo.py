@@ -177,7 +177,7 @@ def predict_noise(built, *, trials: int | None = None) -> NoisePrediction:
     """
     import control
 
-    from optilc.analysis.convergence import expand_gain
+    from optilc.analysis.lifted_iteration import expand_gain
     from optilc.analysis.noise import ar1_covariance, noise_covariance
     from optilc.simulation.problem import LearningProblem
 

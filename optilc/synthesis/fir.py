@@ -51,7 +51,7 @@ from typing import Sequence
 
 import numpy as np
 
-from optilc.analysis.convergence import convergence
+from optilc.analysis.lifted_iteration import convergence
 from optilc.errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
 from optilc.laws.fir import FirLaw, fir_frequency_response, fir_matrix
 from optilc.laws.q_filter import ZeroPhaseLowPass
@@ -128,7 +128,7 @@ class FirDesign:
     lifted : tuple of (dict or None)
         Per plant, the lifted check on its own window (``plant.samples``): ``window``,
         ``spectral_radius``, ``max_singular_value``, ``transient_peak`` and ``domain`` of
-        :func:`optilc.analysis.convergence` (``I - H A``, or ``Q (I - A H)`` with a Q-filter);
+        :func:`optilc.analysis.lifted_iteration` (``I - H A``, or ``Q (I - A H)`` with a Q-filter);
         None where the window is too long for dense matrices.
     lifted_note : str
         Which lifted checks were computed and why others were not.
@@ -221,7 +221,7 @@ def fir_filter(responses: Sequence[LiftedSystem] | LiftedSystem, *, taps_before:
     lifted_limit : int
         Largest window for which the dense lifted check is computed (at most
         :data:`optilc.analysis.DENSE_LIMIT` is sensible). Its cost is that of
-        :func:`optilc.analysis.convergence`, dominated by the transient-peak search (up to 200
+        :func:`optilc.analysis.lifted_iteration`, dominated by the transient-peak search (up to 200
         dense products and 2-norms): about a second for a 200-sample window, minutes at 1500.
 
     Returns

@@ -76,7 +76,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sparse
 
-from optilc.analysis.convergence import block_triangular_eigenvalues
+from optilc.analysis.lifted_iteration import block_triangular_eigenvalues
 from optilc.errors import DimensionError, SolverFailure, SpecError
 from optilc.models.lifted import LiftedSystem
 

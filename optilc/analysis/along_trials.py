@@ -60,7 +60,7 @@ def trajectory_iterations(law, problem, history, *, picks: int = 6) -> Trajector
     TrajectoryIterations or None
         None when the window exceeds ``DENSE_LIMIT`` samples x channels (dense Jacobians).
     """
-    from optilc.analysis.convergence import block_triangular_eigenvalues, expand_gain
+    from optilc.analysis.lifted_iteration import block_triangular_eigenvalues, expand_gain
 
     if problem.reference is None:
         raise SpecError("the trajectory linearisation needs the task's reference", path="task.reference")

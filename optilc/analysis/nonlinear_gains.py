@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optilc.analysis.convergence import EtaRange
+from optilc.analysis.lifted_iteration import EtaRange
 from optilc.errors import SpecError
 from optilc.simulation.loop import TrialRecord, TwoDofLoop
 from optilc.simulation.trial_map import TrialMap, _learned, structural_delay
