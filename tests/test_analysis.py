@@ -163,11 +163,12 @@ def test_long_trial_certificate_needs_the_true_delay():
 
 
 def test_certify_switches_to_the_structured_path_for_long_trials(example_loop, monkeypatch):
-    from optilc import LearningProblem, PType, QFilter, ZeroPhaseLowPass, analysis, certify
+    from optilc import LearningProblem, PType, QFilter, ZeroPhaseLowPass, certify
+    from optilc.models import lifted
 
     problem = LearningProblem(loop=example_loop, samples=60)
     dense = certify(PType(eta=9.2), problem)
-    monkeypatch.setattr(analysis, "DENSE_LIMIT", 10)
+    monkeypatch.setattr(lifted, "DENSE_LIMIT", 10)
     long = certify(PType(eta=9.2), problem)
     assert long.convergence.method == "frequency bound"
     assert long.spectral_radius == pytest.approx(dense.spectral_radius, rel=1e-12)

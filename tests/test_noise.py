@@ -177,9 +177,9 @@ def test_zero_noise_gives_zero_covariance(lifted):
 
 
 def test_long_window_is_refused(lifted, monkeypatch):
-    import optilc.analysis
+    import optilc.models.lifted
 
-    monkeypatch.setattr(optilc.analysis, "DENSE_LIMIT", 20)
+    monkeypatch.setattr(optilc.models.lifted, "DENSE_LIMIT", 20)
     with pytest.raises(SpecError, match="task.samples: the noise covariance uses dense lifted matrices, limited to 20"):
         noise_covariance(lifted, ETA, 1.0)
 

@@ -136,9 +136,9 @@ def test_invalid_weights_are_refused(kwargs, path, message):
 
 
 def test_long_window_is_refused(problem, monkeypatch):
-    import optilc.analysis
+    import optilc.models.lifted
 
-    monkeypatch.setattr(optilc.analysis, "DENSE_LIMIT", 50)
+    monkeypatch.setattr(optilc.models.lifted, "DENSE_LIMIT", 50)
     law = NormOptimal(s=1e-3)
     match = r"task.samples: norm-optimal learning .* limited to 50 .*\(Riccati\) solve for long trials is not implemented yet"
     with pytest.raises(SpecError, match=match):

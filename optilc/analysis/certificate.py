@@ -21,7 +21,8 @@ from optilc.analysis.lifted_iteration import (
     transient_peak,
 )
 from optilc.errors import SpecError
-from optilc.models.lifted import DENSE_LIMIT, LiftedSystem, is_long
+from optilc.models import lifted as lifted_model  # DENSE_LIMIT read at call time (tests lower it)
+from optilc.models.lifted import LiftedSystem, is_long
 
 __all__ = ['Certificate', 'ParameterIteration', 'certify', 'parameter_iteration']
 
@@ -286,7 +287,7 @@ def _single_plant_certificate(law, lifted: LiftedSystem, result: Convergence, st
 
 def _fir_long_certificate(law, lifted: LiftedSystem) -> Certificate:
     result = frequency_condition(law, lifted)
-    statement = (f"Long trial ({lifted.samples}-sample window, beyond the dense limit of {DENSE_LIMIT}): the FIR "
+    statement = (f"Long trial ({lifted.samples}-sample window, beyond the dense limit of {lifted_model.DENSE_LIMIT}): the FIR "
                  f"law's frequency condition max_w |Q (1 - L P)| on the design model is {result.spectral_radius:.4g}"
                  + (" < 1" if result.spectral_radius < 1 else " >= 1")
                  + ". This is the condition of the infinite-length trial, not a finite-N proof; no lifted "
@@ -328,7 +329,7 @@ def _parameterised_certificate(law, problem, linear, deadbeat) -> Certificate:
     lifted = linear.lifted
     if is_long(lifted):
         raise SpecError(f"the parameterised law's certificate uses the dense lifted model, limited to "
-                        f"{DENSE_LIMIT} samples x channels; got a {lifted.samples}-sample window",
+                        f"{lifted_model.DENSE_LIMIT} samples x channels; got a {lifted.samples}-sample window",
                         path="task.samples")
     iteration = parameter_iteration(law, problem)
     result = iteration.convergence
@@ -352,7 +353,7 @@ def _long_certificate(law, linear, deadbeat) -> Certificate:
     if linear.Q is not None or np.ndim(linear.A) == 2 and np.shape(linear.A) != (lifted.nu, lifted.ny):
         raise SpecError(
             f"{law.name} learning on a {lifted.samples}-sample window needs the dense lifted "
-            f"certificate, limited to {DENSE_LIMIT} samples x channels; long-trial certificates "
+            f"certificate, limited to {lifted_model.DENSE_LIMIT} samples x channels; long-trial certificates "
             "exist so far only for per-sample gains (p_type): shorten the task or use p_type",
             path="task.samples")
     result = long_trial_convergence(lifted, linear.A)

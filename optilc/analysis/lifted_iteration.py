@@ -14,7 +14,8 @@ from typing import NamedTuple
 import numpy as np
 
 from optilc.errors import DimensionError, SpecError
-from optilc.models.lifted import DENSE_LIMIT, LiftedSystem, is_long
+from optilc.models import lifted as lifted_model  # DENSE_LIMIT read at call time (tests lower it)
+from optilc.models.lifted import LiftedSystem, is_long
 
 __all__ = ['Convergence', 'EtaRange', 'block_triangular_eigenvalues', 'condition_number', 'convergence', 'deadbeat_gain', 'eta_range', 'expand_gain', 'fixed_point', 'frequency_condition', 'long_trial_convergence', 'transient_peak']
 
@@ -207,7 +208,7 @@ def long_trial_convergence(lifted: LiftedSystem, gain) -> Convergence:
         raise SpecError(
             f"the long-trial certificate needs the assumed delay to equal the relative degree "
             f"({lifted.relative_degree}), got {lifted.delay}; assumed-delay studies use the dense "
-            f"lifted model, limited to {DENSE_LIMIT} samples x channels", path="learning.delay")
+            f"lifted model, limited to {lifted_model.DENSE_LIMIT} samples x channels", path="learning.delay")
     eta = np.asarray(gain, dtype=float)
     eta = eta * np.eye(lifted.nu) if eta.ndim == 0 else eta
     n, d = lifted.samples, lifted.delay

@@ -19,7 +19,8 @@ import numpy as np
 
 from optilc.analysis.lifted_iteration import block_triangular_eigenvalues, expand_gain
 from optilc.errors import DimensionError, SolverFailure, SpecError
-from optilc.models.lifted import DENSE_LIMIT, LiftedSystem, is_long
+from optilc.models import lifted as lifted_model  # DENSE_LIMIT read at call time (tests lower it)
+from optilc.models.lifted import LiftedSystem, is_long
 
 __all__ = ['NoiseCovariance', 'ar1_covariance', 'noise_covariance']
 
@@ -184,7 +185,7 @@ def _lifted_matrix(H, A, block):
         if is_long(H):
             raise SpecError(
                 f"the noise covariance uses dense lifted matrices, limited to "
-                f"{DENSE_LIMIT} samples x channels; got a {H.samples}-sample window",
+                f"{lifted_model.DENSE_LIMIT} samples x channels; got a {H.samples}-sample window",
                 path="task.samples")
         return H.H, (H.nu, H.ny)
     H = np.asarray(H, dtype=float)
@@ -192,9 +193,9 @@ def _lifted_matrix(H, A, block):
         H = H.reshape(1, 1)
     if H.ndim != 2:
         raise DimensionError(f"H: expected a 2-D lifted matrix, got shape {H.shape}")
-    if max(H.shape) > DENSE_LIMIT:
+    if max(H.shape) > lifted_model.DENSE_LIMIT:
         raise SpecError(
-            f"the noise covariance uses dense lifted matrices, limited to {DENSE_LIMIT} "
+            f"the noise covariance uses dense lifted matrices, limited to {lifted_model.DENSE_LIMIT} "
             f"rows and columns; got H of shape {H.shape}", path="task.samples")
     if block is None:
         # As optilc.analysis.lifted_iteration: a 2-D gain smaller than the lifted A is a per-sample block.

@@ -17,7 +17,8 @@ import numpy as np
 
 from optilc.errors import SpecError
 from optilc.laws.base import LearningLaw, LinearLearning, Workspace, shift_back
-from optilc.models.lifted import DENSE_LIMIT, is_long
+from optilc.models import lifted as lifted_model  # DENSE_LIMIT read at call time (tests lower it)
+from optilc.models.lifted import is_long
 
 __all__ = ["NormOptimal"]
 
@@ -129,7 +130,7 @@ class NormOptimal(LearningLaw):
         if is_long(lifted):
             raise SpecError(
                 f"norm-optimal learning solves with the dense lifted matrix, limited to "
-                f"{DENSE_LIMIT} samples x channels; got a {lifted.samples}-sample window "
+                f"{lifted_model.DENSE_LIMIT} samples x channels; got a {lifted.samples}-sample window "
                 f"({lifted.nu} inputs, {lifted.ny} outputs). The structured (Riccati) solve for long "
                 "trials is not implemented yet: shorten the task or use p_type",
                 path="task.samples")
