@@ -1,6 +1,6 @@
 """Benchmark (not a test): a non-linear 2000-sample trial as one compiled CasADi call vs scipy.
 
-Plant: a damped pendulum (optilc.plants.ode.OdePlant from safe expressions), sampled at 10 ms,
+Plant: a damped pendulum (optilc.models.ode.OdePlant from safe expressions), sampled at 10 ms,
 fixed-step RK4 with 4 sub-steps compiled into one ``mapaccum`` function per trial. Reference: a
 plain Python loop over samples calling ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-8) with the
 input held over each sample, as a user without CasADi would write it. The CVODES column is the

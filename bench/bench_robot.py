@@ -2,7 +2,7 @@
 
 Arm, motion, feedback and law: designs/robot_ailc_3dof.yaml (3 links, Stribeck friction, 16 s at
 1 ms = 16,001 samples, the proposed adaptive ILC, RK4 with the design's 2 sub-steps). The CasADi
-column is :class:`optilc.robot.TrialSimulator` (mapaccum, CasADi virtual machine, no JIT); the
+column is :class:`optilc.simulation.robot.TrialSimulator` (mapaccum, CasADi virtual machine, no JIT); the
 scipy column is the same sampled loop written as a user without CasADi would: a Python loop over
 samples, the controller in numpy, the arm integrated over each sample by
 ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-8) with the torque held. The scipy loop runs on the

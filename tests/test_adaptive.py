@@ -1,4 +1,4 @@
-"""Robot learning laws and the robot experiment (optilc.laws.adaptive, optilc.robot).
+"""Robot learning laws and the robot experiment (optilc.laws.adaptive, optilc.simulation.robot).
 
 - The compiled CasADi trial equals a plain numpy/scipy re-simulation of the same sampled loop
   (Python loop over samples, controller in numpy, arm by solve_ivp DOP853 at rtol 1e-11).
@@ -45,7 +45,7 @@ def two_link():
 
 
 def _python_trial(arm, traj, law, *, L, a, u_l, theta0, d):
-    """The sampled loop of optilc.robot written out in numpy, the arm integrated by scipy."""
+    """The sampled loop of optilc.simulation.robot written out in numpy, the arm integrated by scipy."""
     n, p, dt = arm.n, arm.n_theta, traj.dt
     gamma = law.gamma_vector(p)
     x = np.concatenate([traj.q[0], traj.qd[0]])

@@ -185,7 +185,7 @@ def test_long_window_is_refused(lifted, monkeypatch):
 
 
 # ---------------------------------------------------------------------------------------------
-# Non-repetitive disturbances and the Monte Carlo study (optilc.monte_carlo, issue 4 item 5)
+# Non-repetitive disturbances and the Monte Carlo study (optilc.studies.monte_carlo, issue 4 item 5)
 # ---------------------------------------------------------------------------------------------
 
 from tests.conftest import DESIGNS  # noqa: E402

@@ -1,4 +1,4 @@
-"""Tests of optilc.nonlinear: trial maps, exact Jacobian products and instantaneous-gain bounds."""
+"""Tests of optilc.simulation.trial_map: trial maps, exact Jacobian products and instantaneous-gain bounds."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests of optilc.plants.ode: non-linear plants from text right-hand sides (issue 4, item 2)."""
+"""Tests of optilc.models.ode: non-linear plants from text right-hand sides (issue 4, item 2)."""
 
 from __future__ import annotations
 

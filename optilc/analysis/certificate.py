@@ -175,7 +175,7 @@ def certify(law, problem, *, plant_set=None) -> Certificate:
     problem : LearningProblem
         Design loop and trial length.
     plant_set : PlantSet, optional
-        Plants the certificate must also cover (``optilc.plant_sets``). The law is fixed (it
+        Plants the certificate must also cover (``optilc.design.plant_sets``). The law is fixed (it
         was designed on the design model or the set); its iteration is recomputed on every
         covered plant, and the certificate's spectral radius and largest singular value are
         the worst over the design model and those plants.
@@ -196,7 +196,7 @@ def certify(law, problem, *, plant_set=None) -> Certificate:
 
 
 def _newton_certificate(law, problem) -> Certificate:
-    """Newton ILC's local certificate (:func:`optilc.nonlinear.newton_certificate`) as a Certificate.
+    """Newton ILC's local certificate (:func:`optilc.analysis.newton.newton_certificate`) as a Certificate.
 
     The iteration is the linearised error iteration at trial 0, ``M = I - beta J J^{-1}``
     (``(1 - beta) I`` on the design model for Newton with the structural delay, whose

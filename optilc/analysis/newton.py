@@ -74,7 +74,7 @@ def newton_certificate(law, problem, *, u_ff: np.ndarray | None = None,
     ----------
     law : NewtonIlc
     problem : LearningProblem
-        With ``reference`` (and ``disturbances``), as :func:`optilc.ilc.run` builds it.
+        With ``reference`` (and ``disturbances``), as :func:`optilc.simulation.experiment.run` builds it.
     u_ff : (N, nl) ndarray, optional
         Feed-forward to linearise about (default zero, trial 0).
     actual : TwoDofLoop, optional

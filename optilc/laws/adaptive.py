@@ -2,7 +2,7 @@
 
 All three run inside the loop ``u = u_f + u_c + u_l`` with the PD feedback ``u_f = L z``,
 ``z = e' + a e``, ``e = q_d - q``; they differ in the compensation ``u_c`` and in what is
-carried from trial j to trial j+1 (this module; the trial itself is :mod:`optilc.robot`):
+carried from trial j to trial j+1 (this module; the trial itself is :mod:`optilc.simulation.robot`):
 
 - ``pd_ilc``: ``u_c = 0``; ``u_l^{j+1} = Q(u_l^j + beta L z^j)`` (Q a zero-phase low-pass, or
   the identity);

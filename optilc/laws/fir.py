@@ -170,7 +170,7 @@ class FirLaw(LearningLaw):
         """Window errors the lifted model predicts, without forming a matrix (any trial length).
 
         Iterates ``u_{k+1} = Q (u_k + L e_k)``, ``e_k = e_0 - H u_k`` from ``u_0 = 0``, applying
-        H by :meth:`optilc.lifted.LiftedSystem.apply` and L by convolution.
+        H by :meth:`optilc.models.lifted.LiftedSystem.apply` and L by convolution.
 
         Parameters
         ----------

@@ -1,6 +1,6 @@
 """Newton and Gauss-Newton ILC on a non-linear design model (ILC-NOTES section 7, [SA] 5.4.2).
 
-The design model's trial map ``y = f(u)`` (CasADi, :class:`optilc.nonlinear.TrialMap`) is
+The design model's trial map ``y = f(u)`` (CasADi, :class:`optilc.simulation.trial_map.TrialMap`) is
 linearised at the current feed-forward; its exact Jacobian ``J`` comes from automatic
 differentiation. On the learning window (assumed delay ``d``, ``u(0 .. n-1)`` paired with
 ``e(d .. d+n-1)``, ``n = N - d``, as every law in optilc) the update is
@@ -12,7 +12,7 @@ with ``0 < beta <= 1``. Nothing ``N x N`` is formed:
 
 - Newton with ``d`` equal to the structural delay solves the lower-triangular ``J_w du = e_w``
   exactly by a causal forward sweep of the linearised loop (one compiled CasADi call,
-  :func:`optilc.nonlinear.newton_sweep_function`), then checks the residual with one ``J v``
+  :func:`optilc.simulation.trial_map.newton_sweep_function`), then checks the residual with one ``J v``
   product and refines (``du += sweep(residual)``) while it exceeds ``tolerance``.
 - Newton with a longer assumed delay (``J_w`` no longer triangular) uses GMRES on ``J v``.
 - Gauss-Newton uses LSQR on ``J v`` / ``J' w`` (damping ``sqrt(reg)``); it also handles
@@ -22,7 +22,7 @@ On the design model itself with ``beta = 1``, Newton is deadbeat on an LTI loop 
 locally quadratically on a smooth non-linear one (standard Newton theory: ``J_w`` invertible
 and Lipschitz near the solution); with ``beta < 1`` the local rate is ``1 - beta``. On a plant
 other than the model the local iteration is ``e <- (I - beta J_plant J_model^{-1}) e``
-(:func:`optilc.nonlinear.newton_certificate`).
+(:func:`optilc.analysis.newton.newton_certificate`).
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ class NewtonIlc(LearningLaw):
         Tikhonov weight of Gauss-Newton (>= 0); must be 0 for ``newton``.
     delay : int or None
         Assumed delay ``d``; None takes the loop's structural delay
-        (:func:`optilc.nonlinear.structural_delay`). Newton refuses a shorter one (``J_w``
+        (:func:`optilc.simulation.trial_map.structural_delay`). Newton refuses a shorter one (``J_w``
         then has a zero diagonal: singular).
     tolerance : float
         Relative residual ``||e_w - J_w du|| / ||e_w||`` the linear solve must reach
@@ -69,7 +69,7 @@ class NewtonIlc(LearningLaw):
     ``state(workspace)`` reports the last linear solve: solver, iterations and relative
     residual, so ``History.params[k]`` tells how the feed-forward of trial k was computed.
     The law needs the reference and disturbances of the task (``LearningProblem.reference``,
-    ``.disturbances``), which :func:`optilc.ilc.run` passes.
+    ``.disturbances``), which :func:`optilc.simulation.experiment.run` passes.
     """
 
     beta: float = 1.0
@@ -79,7 +79,7 @@ class NewtonIlc(LearningLaw):
     tolerance: float = 1e-10
     max_iterations: int = 200
     name = "newton"
-    #: No lifted linear model: optilc.analysis.assess and certify refuse it with a clear message.
+    #: No lifted linear model: optilc.studies.assessment.assess and certify refuse it with a clear message.
     nonlinear = True
 
     def __post_init__(self):
@@ -153,8 +153,8 @@ class NewtonIlc(LearningLaw):
         raise SpecError(
             "newton learning is non-linear: its update depends on the model Jacobian at the current "
             "feed-forward, so it has no lifted linear model (no fixed A) and no spectral-radius certificate; "
-            "use optilc.nonlinear.newton_certificate (local convergence, Jacobian diagonal range) and "
-            "optilc.nonlinear.gain_bounds instead", path="learning.law")
+            "use optilc.analysis.newton.newton_certificate (local convergence, Jacobian diagonal range) and "
+            "optilc.gain_bounds instead", path="learning.law")
 
     def parameters(self) -> dict:
         return {"beta": float(self.beta), "method": self.method, "regularisation": float(self.regularisation),
@@ -258,7 +258,7 @@ def _check_step(step: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(step)):
         raise SolverFailure(
             "the Newton step is not finite: the instantaneous gain g(t) vanishes somewhere along the "
-            "model trajectory (check optilc.nonlinear.gain_bounds); use method: gauss_newton with "
+            "model trajectory (check optilc.gain_bounds); use method: gauss_newton with "
             "regularisation > 0")
     return step
 

@@ -30,7 +30,7 @@ class Parameterised(LearningLaw):
     target : LearningLaw
         Law whose update is the least-squares target (any law of the project).
     regressors : tuple of basis regressors
-        Columns of Psi (see :mod:`optilc.basis`).
+        Columns of Psi (see :mod:`optilc.models.basis`).
     context : BasisContext
         Time grid, sample time, reference and task variables the regressors are built on.
     bounds : FitBounds or None

@@ -1,10 +1,10 @@
 """Non-linear plants given as ODE (or difference-equation) right-hand sides in text.
 
 An :class:`OdePlant` is built from named states, inputs, outputs and parameters whose
-right-hand sides are expressions parsed safely by :mod:`optilc.expr` (never ``eval``) and
+right-hand sides are expressions parsed safely by :mod:`optilc.spec.expressions` (never ``eval``) and
 built into CasADi SX graphs. It exposes the plant interface the simulator uses
 (``nx, nu, ny, dt, x0, feedthrough, transition, output``), so it works inside
-:class:`optilc.sim.TwoDofLoop` like a :class:`~optilc.plants.linear.LinearPlant`.
+:class:`optilc.simulation.loop.TwoDofLoop` like a :class:`~optilc.models.linear.LinearPlant`.
 
 Continuous plants ``x' = f(x, u)`` are integrated over one sample with ``substeps`` fixed
 steps of the classical fourth-order Runge-Kutta method (RK4), the input held constant over

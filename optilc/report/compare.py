@@ -1,6 +1,6 @@
 """Comparison report of robot learning schemes (plain data + inline SVG), from a RobotStudy.
 
-:func:`build` turns a :class:`optilc.robot.RobotStudy` into a
+:func:`build` turns a :class:`optilc.studies.robot.RobotStudy` into a
 :class:`~optilc.report.model.ReportModel` rendered with ``templates/compare.html.j2`` (the
 design report's page with a scheme overview table on top). summary.json keeps the DESIGN.md
 top-level keys for the primary law (``learning``) and adds ``schemes``, keyed by law name, each
@@ -151,7 +151,7 @@ def build(study, *, date: str | None = None) -> ReportModel:
 
     Parameters
     ----------
-    study : optilc.robot.RobotStudy
+    study : optilc.studies.robot.RobotStudy
     date : str, optional
         Shown in the header (default: now, UTC, ISO 8601).
 

@@ -1,4 +1,4 @@
-"""Report section and summary.json entries of comparison mode (``compare:``, :mod:`optilc.comparison`)."""
+"""Report section and summary.json entries of comparison mode (``compare:``, :mod:`optilc.studies.comparison`)."""
 
 from __future__ import annotations
 

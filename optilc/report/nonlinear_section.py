@@ -1,4 +1,4 @@
-"""Report section and summary entries of the non-linear gain bounds ([SA] 5.4.2, :mod:`optilc.nonlinear`)."""
+"""Report section and summary entries of the non-linear gain bounds ([SA] 5.4.2, :mod:`optilc.simulation.trial_map`)."""
 
 from __future__ import annotations
 

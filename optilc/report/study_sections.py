@@ -1,8 +1,8 @@
 """Report sections and summary.json parts of the verification studies of issue 4 (items 4, 5).
 
-- the assumed-delay study (:mod:`optilc.delay_study`): gain sweeps per assumed delay;
-- the delay / Markov estimate from one excited trial (:mod:`optilc.trial_identification`);
-- the Monte Carlo batch under non-repetitive noise and disturbances (:mod:`optilc.monte_carlo`).
+- the assumed-delay study (:mod:`optilc.studies.delay`): gain sweeps per assumed delay;
+- the delay / Markov estimate from one excited trial (:mod:`optilc.studies.identification`);
+- the Monte Carlo batch under non-repetitive noise and disturbances (:mod:`optilc.studies.monte_carlo`).
 
 Each ``*_summary`` returns plain data for summary.json ``verification``; each ``*_section`` a
 report section (the dict of :func:`optilc.report.model._section`) with its figures.

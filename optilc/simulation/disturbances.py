@@ -66,7 +66,7 @@ class Disturbances:
         Seed of ``numpy.random.default_rng`` for the noise.
     output_varying_std, input_varying_std : float
         Standard deviation of non-repetitive output / input disturbances, new every trial
-        (stationary first-order noise, :func:`optilc.noise.coloured_noise`), added to the
+        (stationary first-order noise, :func:`optilc.simulation.disturbances.coloured_noise`), added to the
         repetitive ones. Drawn after the measurement noise of the same trial, output first.
     varying_pole : float
         AR(1) pole of those disturbances in [0, 1) (0: white).

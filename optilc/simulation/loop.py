@@ -7,7 +7,7 @@ Feed-forward structure (Fig. 5.2b)::
     u_fb(t) = K e_m (t)                           (any LTI controller K)
     plant input = u_ff(t) + u_fb(t) + d(t)        (input disturbance d)
 
-Set-point pre-filter structure (Fig. 5.2a; :mod:`optilc.prefilter`)::
+Set-point pre-filter structure (Fig. 5.2a; :mod:`optilc.models.prefilter`)::
 
     s(t)    = (Q r)(t) + rho(t)                   (set-point the loop tracks; rho is learned)
     u_fb(t) = K (s - y - n)(t)                    (the plant input is K of the loop error)

@@ -8,7 +8,7 @@ A causal loop with a non-linear plant maps the feed-forward of a whole trial to 
     g(t) = d y(t + m) / d u_ff(t)          (ny, nu) block, one per sample t.
 
 Everything here comes from CasADi automatic differentiation of the compiled trial function of
-:class:`optilc.sim.TwoDofLoop`, never from finite differences:
+:class:`optilc.simulation.loop.TwoDofLoop`, never from finite differences:
 
 - :class:`TrialMap`: ``u_ff -> y`` of one trial with its reference and repetitive disturbances,
   the products ``J v`` (forward mode) and ``J' w`` (reverse mode) without forming ``J``, and the
@@ -20,7 +20,7 @@ Everything here comes from CasADi automatic differentiation of the compiled tria
   window of ``J``) by a causal forward sweep of the linearised loop, the core of Newton ILC
   (:class:`optilc.laws.newton.NewtonIlc`).
 
-Flattening is time-major, as in :mod:`optilc.lifted`: sample 0's channels first.
+Flattening is time-major, as in :mod:`optilc.models.lifted`: sample 0's channels first.
 
 Why the sweep is exact. Write the loop as ``z(t+1) = F(z(t), w(t))``, ``y(t) = G(z(t), w(t))``
 with ``u_ff(t)`` inside ``w(t)``. Perturbing ``u_ff`` by ``du`` along a trajectory perturbs the
@@ -219,7 +219,7 @@ class TrialMap:
     Parameters
     ----------
     loop : TwoDofLoop
-        The loop (any plant the simulator accepts: linear or :class:`~optilc.plants.ode.OdePlant`).
+        The loop (any plant the simulator accepts: linear or :class:`~optilc.models.ode.OdePlant`).
     reference : (N, ny) ndarray
         Reference of the trial; fixes ``N = samples``.
     output_disturbance, noise : (N, ny) ndarray, optional
@@ -254,7 +254,7 @@ class TrialMap:
 
     @classmethod
     def for_problem(cls, problem) -> TrialMap:
-        """The design model's trial map of a :class:`~optilc.ilc.LearningProblem` (noise-free).
+        """The design model's trial map of a :class:`~optilc.simulation.experiment.LearningProblem` (noise-free).
 
         Raises
         ------
@@ -263,7 +263,7 @@ class TrialMap:
         """
         if getattr(problem, "reference", None) is None:
             raise SpecError("non-linear learning needs the task's reference to build the design model's "
-                            "trial map; LearningProblem.reference is None (optilc.ilc.run passes it)",
+                            "trial map; LearningProblem.reference is None (optilc.simulation.experiment.run passes it)",
                             path="task.reference")
         disturbances = getattr(problem, "disturbances", None)
         return cls(loop=problem.loop, reference=problem.reference,

@@ -4,7 +4,7 @@ A spec's ``learning`` section is the primary law; each entry of ``compare`` is a
 section, built (or synthesised) on the same design loop and run for the same trials with the
 same disturbances. Each law gets its own certificate: the lifted linear certificate
 (:func:`optilc.analysis.certify`) for the linear laws, the local Jacobian certificate
-(:func:`optilc.nonlinear.newton_certificate`) for Newton ILC. The report overlays the per-trial
+(:func:`optilc.analysis.newton.newton_certificate`) for Newton ILC. The report overlays the per-trial
 error norms of every scheme; summary.json holds them under ``schemes``, keyed by law name.
 """
 

@@ -8,7 +8,7 @@ white noise of std ``noise_std``::
 
     u_ff(t) = excitation * w(t),       y_measured(t) = y(t) + n(t)
 
-:func:`optilc.identification.estimate_markov` then fits ``y_measured = T(u_ff) h`` by least
+:func:`optilc.analysis.markov_estimation.estimate_markov` then fits ``y_measured = T(u_ff) h`` by least
 squares (the map the learning law learns through, ``u_ff -> y``), and the study compares the
 estimate, its standard errors and confidence intervals with the true Markov parameters of the
 simulated loop, and states the delay a design would then assume.

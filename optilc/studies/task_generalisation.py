@@ -1,8 +1,8 @@
 """Studies run after a design: the learned feed-forward applied to other tasks, without learning.
 
-Also re-exported here: the assumed-delay study (:mod:`optilc.delay_study`), the Monte Carlo
-batch under non-repetitive noise and disturbances (:mod:`optilc.monte_carlo`) and the delay /
-Markov estimate from one excited trial (:mod:`optilc.trial_identification`).
+Also re-exported here: the assumed-delay study (:mod:`optilc.studies.delay`), the Monte Carlo
+batch under non-repetitive noise and disturbances (:mod:`optilc.studies.monte_carlo`) and the delay /
+Markov estimate from one excited trial (:mod:`optilc.studies.identification`).
 
 :func:`generalisation` takes the parameters theta a parameterised law learned and applies
 ``u_ff = Psi' theta`` to the same spec with the reference scaled by a factor, or with other
@@ -97,7 +97,7 @@ class NoiseStudy:
         Per trial, the mean and the 5 % / 95 % quantiles over the runs of the RMS of the
         *measured* error over the learning window (what the law sees).
     predicted_rms : float
-        ``sqrt(trace(Sigma_e) / n)`` from :func:`optilc.noise.noise_covariance`, with the noise
+        ``sqrt(trace(Sigma_e) / n)`` from :func:`optilc.analysis.noise.noise_covariance`, with the noise
         as it reaches the measured error, ``W = std^2 S_w S_w'`` (S_w the window rows of the
         lifted sensitivity ``(I + G K)^{-1}``; ``S = I`` without feedback).
     noise_free_rms : (trials+1,) ndarray
@@ -121,7 +121,7 @@ def noise_study(built, *, runs: int) -> NoiseStudy:
     The measured error obeys ``e_k = e_0 - H u_k + w_k`` with ``w_k = -S n_k`` for measurement
     noise ``n_k`` (std ``verify.noise.output_std``, new every trial), which is ILC-NOTES
     section 5's model with ``W = std^2 S_w S_w'``. This is the measured-error part of
-    :func:`optilc.monte_carlo.monte_carlo_study` (which also covers trial-varying disturbances,
+    :func:`optilc.studies.monte_carlo.monte_carlo_study` (which also covers trial-varying disturbances,
     the true error and per-sample variance profiles), with the same seeds and numbers.
     """
     from optilc.studies.monte_carlo import monte_carlo_study
