@@ -29,7 +29,7 @@ import numpy as np
 
 from optilc.errors import SpecError
 
-__all__ = ["PlanarManipulator", "StribeckFriction", "THETA_PER_JOINT"]
+__all__ = ["ManipulatorPlant", "PlanarManipulator", "StribeckFriction", "THETA_PER_JOINT"]
 
 #: Friction parameters per joint in theta: [sqrt(2e)(Fbrk - Fc), Fc, f].
 THETA_PER_JOINT = 3
@@ -304,3 +304,123 @@ class PlanarManipulator:
         """Rows [joint, m (kg), l (m), c (m), I (kg m^2), J_rotor, Fbrk, Fc, f, vst, vcoul]."""
         return [[i + 1, self.masses[i], self.lengths[i], self.com[i], self.inertia[i], self.rotor_inertia[i],
                  fr.fbrk, fr.fc, fr.f, fr.vst, fr.vcoul] for i, fr in enumerate(self.joint_friction)]
+
+
+@dataclass(frozen=True, eq=False)
+class ManipulatorPlant:
+    """A planar arm sampled at ``dt``: the plant interface of :class:`optilc.simulation.loop.TwoDofLoop`.
+
+    State ``x = [q; q']`` (2n,), input the joint torque ``u`` (n,) in N m held over each sample
+    (zero-order hold), output ``y = q`` (n,) in rad. One sample is ``substeps`` classical RK4 steps
+    of ``M q'' + C q' + G + F = u`` (the loop's input disturbance enters as part of ``u``: a
+    spec's torque disturbance ``d`` of ``M q'' + ... + d = u`` is the input disturbance ``-d``).
+
+    Parameters
+    ----------
+    arm : PlanarManipulator
+    dt : float
+        Sample time of the controller, s.
+    substeps : int
+        RK4 steps per sample (Stribeck friction with a small Coulomb velocity is stiff: check
+        with :func:`optilc.studies.robot.step_halving`).
+    initial_state : (2n,) ndarray, optional
+        ``[q(0); q'(0)]`` of every trial, rad and rad/s (default: at rest at q = 0); a robot
+        design starts every trial on the reference.
+    name : str
+        Name of the CasADi functions.
+
+    Notes
+    -----
+    The plant is non-linear and has no linearisation here: it is learned with the robot laws
+    (:mod:`optilc.laws.adaptive`), whose convergence argument is the composite energy of
+    ILC-NOTES section 9, not a lifted model.
+    """
+
+    arm: PlanarManipulator
+    dt: float
+    substeps: int = 1
+    initial_state: np.ndarray | None = None
+    name: str = "plant"
+
+    #: CasADi symbol type of the compiled trial.
+    symbolic = "SX"
+    #: Non-linear: the loop's lifted analysis does not apply (no python-control system).
+    nonlinear = True
+
+    def __post_init__(self):
+        if not (isinstance(self.substeps, int) and not isinstance(self.substeps, bool) and self.substeps >= 1):
+            raise SpecError(f"expected an integer >= 1, got {self.substeps!r}", path="task.substeps")
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise SpecError(f"expected a sample time > 0 (s), got {self.dt!r}", path="task.dt")
+        x0 = np.zeros(2 * self.arm.n) if self.initial_state is None else \
+            np.asarray(self.initial_state, dtype=float).reshape(-1)
+        if x0.size != 2 * self.arm.n or not np.all(np.isfinite(x0)):
+            raise SpecError(f"expected {2 * self.arm.n} finite numbers [q; q'], got {x0.tolist()}",
+                            path="initial_state")
+        object.__setattr__(self, "initial_state", x0)
+
+    @property
+    def nx(self) -> int:
+        return 2 * self.arm.n
+
+    @property
+    def nu(self) -> int:
+        return self.arm.n
+
+    @property
+    def ny(self) -> int:
+        return self.arm.n
+
+    @property
+    def x0(self) -> np.ndarray:
+        """(2n,) ``[q(0); q'(0)]`` of every trial."""
+        return self.initial_state.copy()
+
+    @property
+    def feedthrough(self) -> bool:
+        return False
+
+    @property
+    def description(self) -> str:
+        plane = f"vertical plane, g = {self.arm.gravity:g} m/s^2" if self.arm.gravity else "horizontal plane"
+        return (f"{self.arm.n}-link planar arm ({plane}), RK4 with {self.substeps} sub-step(s) per "
+                f"{self.dt * 1e3:g} ms sample")
+
+    def with_substeps(self, substeps: int) -> ManipulatorPlant:
+        """The same arm integrated with another number of RK4 sub-steps per sample."""
+        return ManipulatorPlant(arm=self.arm, dt=self.dt, substeps=substeps, initial_state=self.initial_state,
+                                name=self.name)
+
+    def with_arm(self, arm: PlanarManipulator) -> ManipulatorPlant:
+        """Another arm on the same sample time, sub-steps and initial state (an "actual" plant)."""
+        return ManipulatorPlant(arm=arm, dt=self.dt, substeps=self.substeps, initial_state=self.initial_state,
+                                name=self.name)
+
+    @cached_property
+    def transition(self) -> ca.Function:
+        """CasADi Function ``(x, u) -> x(k+1)``: ``substeps`` RK4 steps with the torque held."""
+        n = self.arm.n
+        x, u = ca.SX.sym("x", 2 * n), ca.SX.sym("u", n)
+        xdot, no_disturbance = self.arm.dynamics, ca.SX.zeros(n)
+        state, h = x, self.dt / self.substeps
+        for _ in range(self.substeps):
+            k1 = xdot(state, u, no_disturbance)
+            k2 = xdot(state + h / 2 * k1, u, no_disturbance)
+            k3 = xdot(state + h / 2 * k2, u, no_disturbance)
+            k4 = xdot(state + h * k3, u, no_disturbance)
+            state = state + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return ca.Function(f"{self.name}_transition", [x, u], [state], ["x", "u"], ["x_next"])
+
+    @cached_property
+    def output(self) -> ca.Function:
+        """CasADi Function ``(x, u) -> q``."""
+        n = self.arm.n
+        x, u = ca.SX.sym("x", 2 * n), ca.SX.sym("u", n)
+        return ca.Function(f"{self.name}_output", [x, u], [x[:n]], ["x", "u"], ["y"])
+
+    @cached_property
+    def output_rate(self) -> ca.Function:
+        """CasADi Function ``x -> q'``: the measured joint rates (a PD feedback differentiates ``y``)."""
+        n = self.arm.n
+        x = ca.SX.sym("x", 2 * n)
+        return ca.Function(f"{self.name}_output_rate", [x], [x[n:]], ["x"], ["y_rate"])
