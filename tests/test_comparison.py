@@ -23,7 +23,7 @@ from optilc.design.builder import build
 from optilc.errors import SpecError
 from optilc.simulation import experiment as ilc
 from optilc.simulation.trial_map import TrialMap
-from optilc.spec.schema import load, loads
+from optilc.spec import load, loads
 from optilc.studies.assessment import assess
 from optilc.studies.comparison import compare_laws, trials_to_reach
 

@@ -20,7 +20,7 @@ from optilc.errors import SpecError
 from optilc.laws import LiftedMatrix, PreviousFeedback, PType, QFilter
 from optilc.models.lifted import markov_parameters
 from optilc.simulation.experiment import LearningProblem
-from optilc.spec.schema import load, loads
+from optilc.spec import load, loads
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "designs" / "example_5_1.yaml"

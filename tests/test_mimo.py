@@ -18,7 +18,7 @@ from optilc.design.builder import build
 from optilc.errors import SpecError
 from optilc.simulation import experiment as ilc
 from optilc.simulation.experiment import LearningProblem
-from optilc.spec.schema import load, loads
+from optilc.spec import load, loads
 from optilc.studies.assessment import assess
 
 DESIGN = Path(__file__).resolve().parents[1] / "designs" / "mimo_feedback_2x2.yaml"

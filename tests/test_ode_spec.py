@@ -20,7 +20,7 @@ from optilc.models.ode import OdePlant
 from optilc.simulation import experiment as ilc
 from optilc.simulation.experiment import LearningProblem
 from optilc.simulation.loop import Actuator, TwoDofLoop
-from optilc.spec.schema import loads
+from optilc.spec import loads
 
 # x1' = x2, x2' = -2 x1 - 3 x2 + u, y = x1: G(s) = 1/((s+1)(s+2)), dt = 0.1 s.
 ODE_SPEC = """

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from optilc.errors import SpecError
-from optilc.spec.schema import DesignSpec, load, loads
+from optilc.spec import DesignSpec, load, loads
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "designs" / "example_5_1.yaml"

@@ -10,24 +10,35 @@ ever turned into a code object (no ``eval``, ``exec`` or ``compile`` to bytecode
 The checked tree is evaluated by one walker parameterised by a backend table: the NumPy
 backend gives arrays, the CasADi backend gives symbolic SX/MX expressions for non-linear
 plants and optimisation problems.
+
+The whitelist and its checker are in :mod:`optilc.spec.expression_syntax`, the backends in
+:mod:`optilc.spec.expression_backends`; this module holds :class:`Expression`, :func:`parse`,
+:func:`evaluate_signal` and :func:`from_roots`, and re-exports the whitelist's public names.
 """
 
 from __future__ import annotations
 
-import ast
-import difflib
-import functools
 import math
 import numbers
-import operator
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from optilc.errors import SpecError
+from optilc.spec.expression_backends import _NUMPY_BACKEND, _casadi_backend, _walk
+from optilc.spec.expression_syntax import (
+    CONSTANTS,
+    DEFAULT_VARIABLES,
+    FUNCTIONS,
+    MAX_DEPTH,
+    MAX_LENGTH,
+    _Checker,
+    _Node,
+    _Rejected,
+    _syntax_tree,
+)
 
 __all__ = ["from_roots",
     "CONSTANTS",
@@ -40,273 +51,7 @@ __all__ = ["from_roots",
     "parse",
 ]
 
-#: Names of the variables an expression may use unless the caller says otherwise.
-DEFAULT_VARIABLES: tuple[str, ...] = ("t", "k")
-
-#: Longest accepted expression text, in characters.
-MAX_LENGTH = 2000
-
-#: Deepest accepted nesting of operations and calls (parentheses alone do not count).
-MAX_DEPTH = 50
-
-#: Named constants an expression may use.
-CONSTANTS: Mapping[str, float] = MappingProxyType({"pi": math.pi, "e": math.e})
-
-#: Whitelisted functions and the number of (positional) arguments each takes.
-FUNCTIONS: Mapping[str, int] = MappingProxyType(
-    {
-        "abs": 1,
-        "atan": 1,
-        "atan2": 2,
-        "ceil": 1,
-        "cos": 1,
-        "exp": 1,
-        "floor": 1,
-        "log": 1,
-        "max": 2,
-        "min": 2,
-        "ramp": 1,
-        "sawtooth": 1,
-        "sign": 1,
-        "sin": 1,
-        "sqrt": 1,
-        "square": 1,
-        "step": 1,
-        "tan": 1,
-        "tanh": 1,
-        "triangle": 1,
-    }
-)
-
-_BINARY_OPERATORS: Mapping[type[ast.operator], str] = MappingProxyType(
-    {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**", ast.Mod: "%"}
-)
-_UNARY_OPERATORS: Mapping[type[ast.unaryop], str] = MappingProxyType(
-    {ast.UAdd: "+", ast.USub: "-"}
-)
-_REJECTED_OPERATORS: Mapping[type[ast.AST], str] = MappingProxyType(
-    {
-        ast.FloorDiv: "operator '//' is not allowed",
-        ast.MatMult: "operator '@' is not allowed",
-        ast.LShift: "operator '<<' is not allowed",
-        ast.RShift: "operator '>>' is not allowed",
-        ast.BitOr: "operator '|' is not allowed",
-        ast.BitAnd: "operator '&' is not allowed",
-        ast.BitXor: "operator '^' is not allowed (use ** for powers)",
-        ast.Invert: "operator '~' is not allowed",
-        ast.Not: "'not' is not allowed",
-    }
-)
-#: Why a kind of syntax is rejected, for the kinds a user is likely to try.
-_REJECTED_NODES: Mapping[type[ast.AST], str] = MappingProxyType(
-    {
-        ast.Attribute: "attribute access is not allowed",
-        ast.Subscript: "subscripts are not allowed",
-        ast.Lambda: "lambda is not allowed",
-        ast.Compare: "comparisons are not allowed",
-        ast.BoolOp: "boolean operators (and, or) are not allowed",
-        ast.IfExp: "conditional expressions (a if c else b) are not allowed",
-        ast.NamedExpr: "assignment (:=) is not allowed",
-        ast.ListComp: "comprehensions are not allowed",
-        ast.SetComp: "comprehensions are not allowed",
-        ast.DictComp: "comprehensions are not allowed",
-        ast.GeneratorExp: "comprehensions are not allowed",
-        ast.List: "lists are not allowed",
-        ast.Tuple: "tuples are not allowed",
-        ast.Set: "sets are not allowed",
-        ast.Dict: "dicts are not allowed",
-        ast.JoinedStr: "f-strings are not allowed",
-        ast.FormattedValue: "f-strings are not allowed",
-        ast.Starred: "starred arguments are not allowed",
-        ast.Slice: "slices are not allowed",
-        ast.Await: "await is not allowed",
-        ast.Yield: "yield is not allowed",
-        ast.YieldFrom: "yield is not allowed",
-    }
-)
-
 _SHOWN_TEXT_LENGTH = 80
-
-
-# --------------------------------------------------------------------------------------------
-# The checked tree
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class _Number:
-    value: float
-
-
-@dataclass(frozen=True)
-class _Variable:
-    name: str
-
-
-@dataclass(frozen=True)
-class _UnaryOperation:
-    operator: str
-    operand: _Node
-
-
-@dataclass(frozen=True)
-class _BinaryOperation:
-    operator: str
-    left: _Node
-    right: _Node
-
-
-@dataclass(frozen=True)
-class _Call:
-    function: str
-    arguments: tuple[_Node, ...]
-
-
-_Node = _Number | _Variable | _UnaryOperation | _BinaryOperation | _Call
-
-
-# --------------------------------------------------------------------------------------------
-# Backends
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class _Backend:
-    """What the tree walker needs to compute with one kind of value.
-
-    Attributes
-    ----------
-    constant : callable
-        Turns a Python float into a value of the backend.
-    unary, binary : mapping
-        Operator symbol (``"-"``, ``"**"``, ...) to a function of one or two values.
-    functions : mapping
-        Whitelisted function name to a function of ``FUNCTIONS[name]`` values.
-    """
-
-    name: str
-    constant: Callable[[float], Any]
-    unary: Mapping[str, Callable[[Any], Any]]
-    binary: Mapping[str, Callable[[Any, Any], Any]]
-    functions: Mapping[str, Callable[..., Any]]
-
-
-def _phase_fraction(x, floor):
-    """Fraction ``x / (2 pi) - floor(x / (2 pi))`` in [0, 1) of the period 2 pi."""
-    cycles = x / (2 * math.pi)
-    return cycles - floor(cycles)
-
-
-def _numpy_backend() -> _Backend:
-    def sawtooth(x):
-        return 2.0 * _phase_fraction(x, np.floor) - 1.0
-
-    def triangle(x):
-        return 1.0 - 4.0 * np.abs(_phase_fraction(x, np.floor) - 0.5)
-
-    return _Backend(
-        name="numpy",
-        constant=np.float64,
-        unary={"+": np.positive, "-": np.negative},
-        binary={
-            "+": np.add,
-            "-": np.subtract,
-            "*": np.multiply,
-            "/": np.divide,
-            "**": np.power,
-            "%": np.mod,
-        },
-        functions={
-            "abs": np.abs,
-            "atan": np.arctan,
-            "atan2": np.arctan2,
-            "ceil": np.ceil,
-            "cos": np.cos,
-            "exp": np.exp,
-            "floor": np.floor,
-            "log": np.log,
-            "max": np.maximum,
-            "min": np.minimum,
-            "ramp": lambda x: np.maximum(x, 0.0),
-            "sawtooth": sawtooth,
-            "sign": np.sign,
-            "sin": np.sin,
-            "sqrt": np.sqrt,
-            "square": lambda x: np.sign(np.sin(x)),
-            "step": lambda x: np.heaviside(x, 1.0),
-            "tan": np.tan,
-            "tanh": np.tanh,
-            "triangle": triangle,
-        },
-    )
-
-
-@functools.lru_cache(maxsize=1)
-def _casadi_backend() -> _Backend:
-    import casadi as ca
-
-    def sawtooth(x):
-        return 2 * _phase_fraction(x, ca.floor) - 1
-
-    def triangle(x):
-        return 1 - 4 * ca.fabs(_phase_fraction(x, ca.floor) - 0.5)
-
-    return _Backend(
-        name="casadi",
-        constant=ca.DM,
-        unary={"+": operator.pos, "-": operator.neg},
-        binary={
-            "+": operator.add,
-            "-": operator.sub,
-            "*": operator.mul,
-            "/": operator.truediv,
-            "**": operator.pow,
-            "%": lambda a, b: a - b * ca.floor(a / b),  # floored, like Python and numpy
-        },
-        functions={
-            "abs": ca.fabs,
-            "atan": ca.atan,
-            "atan2": ca.atan2,
-            "ceil": ca.ceil,
-            "cos": ca.cos,
-            "exp": ca.exp,
-            "floor": ca.floor,
-            "log": ca.log,
-            "max": ca.fmax,
-            "min": ca.fmin,
-            "ramp": lambda x: ca.fmax(x, 0),
-            "sawtooth": sawtooth,
-            "sign": ca.sign,
-            "sin": ca.sin,
-            "sqrt": ca.sqrt,
-            "square": lambda x: ca.sign(ca.sin(x)),
-            "step": lambda x: ca.if_else(x >= 0, 1, 0),
-            "tan": ca.tan,
-            "tanh": ca.tanh,
-            "triangle": triangle,
-        },
-    )
-
-
-_NUMPY_BACKEND = _numpy_backend()
-
-
-def _walk(node: _Node, values: Mapping[str, Any], backend: _Backend):
-    """Evaluate the checked tree ``node`` with ``backend``, reading variables from ``values``."""
-    if isinstance(node, _Number):
-        return backend.constant(node.value)
-    if isinstance(node, _Variable):
-        return values[node.name]
-    if isinstance(node, _UnaryOperation):
-        return backend.unary[node.operator](_walk(node.operand, values, backend))
-    if isinstance(node, _BinaryOperation):
-        left = _walk(node.left, values, backend)
-        right = _walk(node.right, values, backend)
-        return backend.binary[node.operator](left, right)
-    if isinstance(node, _Call):
-        arguments = [_walk(argument, values, backend) for argument in node.arguments]
-        return backend.functions[node.function](*arguments)
-    raise TypeError(f"not a node of a checked expression tree: {node!r}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -325,7 +70,7 @@ class Expression:
     text : str
         The source text as given.
     tree : object
-        The checked syntax tree (private node classes of this module).
+        The checked syntax tree (private node classes of :mod:`optilc.spec.expression_syntax`).
     names : frozenset of str
         Variables the expression uses (a subset of ``variables``; constants excluded).
     functions : frozenset of str
@@ -456,14 +201,6 @@ def _broadcast_shape(arrays: Mapping[str, np.ndarray]) -> tuple[int, ...]:
 # --------------------------------------------------------------------------------------------
 
 
-class _Rejected(Exception):
-    """Raised inside the checker; ``parse`` turns it into a SpecError with the full context."""
-
-    def __init__(self, reason: str):
-        super().__init__(reason)
-        self.reason = reason
-
-
 def parse(
     text: str, *, variables: tuple[str, ...] = DEFAULT_VARIABLES, path: str | None = None
 ) -> Expression:
@@ -516,114 +253,6 @@ def parse(
         variables=variables,
         path=path,
     )
-
-
-def _syntax_tree(text: str) -> ast.Expression:
-    source = text.strip()
-    if not source:
-        raise _Rejected("the expression is empty")
-    if len(text) > MAX_LENGTH:
-        raise _Rejected(f"{len(text)} characters, more than the limit of {MAX_LENGTH}")
-    try:
-        return ast.parse(source, mode="eval")
-    except SyntaxError as error:
-        raise _Rejected(f"invalid syntax: {error.msg}") from None
-    except (ValueError, RecursionError, MemoryError):
-        raise _Rejected("too complex to parse") from None
-
-
-class _Checker:
-    """Converts a Python syntax tree into the checked tree, rejecting anything not whitelisted.
-
-    Collects the variables and functions used in ``names`` and ``functions``.
-    """
-
-    def __init__(self, variables: tuple[str, ...]):
-        self.variables = variables
-        self.names: set[str] = set()
-        self.functions: set[str] = set()
-
-    def convert(self, node: ast.AST, *, depth: int) -> _Node:
-        if depth > MAX_DEPTH:
-            raise _Rejected(f"nested more than {MAX_DEPTH} levels deep")
-        if isinstance(node, ast.Constant):
-            return _number(node.value)
-        if isinstance(node, ast.Name):
-            return self._name(node.id)
-        if isinstance(node, ast.UnaryOp):
-            symbol = self._operator_symbol(node.op, _UNARY_OPERATORS)
-            return _UnaryOperation(symbol, self.convert(node.operand, depth=depth + 1))
-        if isinstance(node, ast.BinOp):
-            symbol = self._operator_symbol(node.op, _BINARY_OPERATORS)
-            left = self.convert(node.left, depth=depth + 1)
-            right = self.convert(node.right, depth=depth + 1)
-            return _BinaryOperation(symbol, left, right)
-        if isinstance(node, ast.Call):
-            return self._call(node, depth=depth)
-        reason = _REJECTED_NODES.get(type(node), f"{type(node).__name__} is not allowed")
-        raise _Rejected(reason)
-
-    @staticmethod
-    def _operator_symbol(op: ast.AST, allowed: Mapping[type[ast.AST], str]) -> str:
-        if type(op) in allowed:
-            return allowed[type(op)]
-        raise _Rejected(_REJECTED_OPERATORS.get(type(op), f"{type(op).__name__} is not allowed"))
-
-    def _name(self, name: str) -> _Node:
-        if name in self.variables:
-            self.names.add(name)
-            return _Variable(name)
-        if name in CONSTANTS:
-            return _Number(CONSTANTS[name])
-        if name in FUNCTIONS:
-            raise _Rejected(f"'{name}' is a function; call it as {name}(...)")
-        candidates = [*self.variables, *CONSTANTS, *FUNCTIONS]
-        raise _Rejected(f"unknown name '{name}'{_suggestion(name, candidates)}")
-
-    def _call(self, node: ast.Call, *, depth: int) -> _Node:
-        if not isinstance(node.func, ast.Name):
-            if isinstance(node.func, ast.Attribute):
-                raise _Rejected(_REJECTED_NODES[ast.Attribute])
-            raise _Rejected("only whitelisted functions can be called, by plain name")
-        name = node.func.id
-        if name not in FUNCTIONS:
-            if name in self.variables or name in CONSTANTS:
-                raise _Rejected(f"'{name}' is not a function")
-            raise _Rejected(f"unknown function '{name}'{_suggestion(name, list(FUNCTIONS))}")
-        if node.keywords:
-            raise _Rejected(f"keyword arguments are not allowed (in the call of {name})")
-        if any(isinstance(argument, ast.Starred) for argument in node.args):
-            raise _Rejected(_REJECTED_NODES[ast.Starred])
-        arity = FUNCTIONS[name]
-        if len(node.args) != arity:
-            plural = "argument" if arity == 1 else "arguments"
-            raise _Rejected(f"{name} takes {arity} {plural}, got {len(node.args)}")
-        self.functions.add(name)
-        arguments = tuple(self.convert(argument, depth=depth + 1) for argument in node.args)
-        return _Call(name, arguments)
-
-
-def _number(value: object) -> _Number:
-    if isinstance(value, bool) or value is None or value is Ellipsis:
-        raise _Rejected(f"{value!r} is not allowed")
-    if isinstance(value, complex):
-        raise _Rejected("complex numbers are not allowed")
-    if isinstance(value, (str, bytes)):
-        raise _Rejected("strings are not allowed")
-    if not isinstance(value, (int, float)):
-        raise _Rejected(f"constant {value!r} is not allowed")
-    try:
-        number = float(value)
-    except OverflowError:
-        number = math.inf
-    if not math.isfinite(number):
-        raise _Rejected("a number is out of the floating-point range")
-    return _Number(number)
-
-
-def _suggestion(name: str, candidates: list[str]) -> str:
-    matches = difflib.get_close_matches(name, candidates, n=1)
-    return f"; did you mean '{matches[0]}'?" if matches else ""
 
 
 def _allowed_summary(variables: tuple[str, ...]) -> str:
