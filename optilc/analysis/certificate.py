@@ -184,6 +184,8 @@ def certify(law, problem, *, plant_set=None) -> Certificate:
     -------
     Certificate
     """
+    if getattr(law, "energy_certificate", False):
+        return _energy_certificate(law, problem, plant_set)
     if getattr(law, "nonlinear", False):
         if plant_set is not None:
             raise SpecError(f"{law.name} learning is certified locally on the design model only; plant sets "
@@ -193,6 +195,34 @@ def certify(law, problem, *, plant_set=None) -> Certificate:
     if plant_set is None:
         return nominal
     return _certify_set(law, problem, nominal, plant_set)
+
+
+def _energy_certificate(law, problem, plant_set) -> Certificate:
+    """A robot law's certificate: the composite-energy argument and its assumptions, no lifted numbers.
+
+    Nothing is computed from a lifted model (there is none for the arm under PD feedback):
+    the spectral radius, the largest singular value and the Markov block are NaN ("not
+    computed"). The argument holds for the arm the controller models; plants of a set are
+    verified by trials, not covered (``robust`` is False).
+    """
+    n = problem.ny
+    result = Convergence(iteration_matrix=None, eigenvalues=np.array([], dtype=complex), spectral_radius=float("nan"),
+                         max_singular_value=float("nan"), transient_peak=float("nan"), domain="energy",
+                         method="composite energy" if law.argument else "none")
+    if law.argument:
+        statement = (f"{law.name}: the composite energy V^j of the trials is non-increasing under these assumptions: "
+                     + "; ".join(law.assumptions) + ". No lifted model: the spectral radius and the singular "
+                     "values are not computed; the trials check V^j.")
+    else:
+        statement = (f"{law.name}: no convergence certificate (" + "; ".join(law.assumptions) + "); the trials show "
+                     "what happens.")
+    if plant_set is not None:
+        statement += (f" The {len(plant_set.drawn)} arms of the uncertainty set are verified by trials, not covered: "
+                      "the argument assumes the controller's M, C and G are the arm's own.")
+    return Certificate(law=law.name, convergence=result, delay=0, relative_degree=0, window=problem.samples,
+                       first_markov=np.full((n, n), np.nan), eta_range_asymptotic=None, eta_range_monotone=None,
+                       deadbeat_gain=None, condition_number=float("nan"),
+                       robust=None if plant_set is None else False, plants=1, statement=statement)
 
 
 def _newton_certificate(law, problem) -> Certificate:

@@ -1,11 +1,13 @@
 """A validated spec turned into objects: plants, plant sets, the loop, signals and the learning law.
 
-``design.build(spec)`` gives the :class:`Design`; ``design.plants.build`` turns one plant or
-controller section into a plant object.
+``design.build(spec)`` gives the :class:`Design` (a robot spec's too: :mod:`optilc.design.robot`);
+``design.plants.build`` turns one plant or controller section into a plant object.
 """
 
 from optilc.design import plants
-from optilc.design.builder import Design, build, build_law, law_of, signal_array
+from optilc.design.builder import build, build_law, law_of
+from optilc.design.built import Design
 from optilc.design.plant_sets import PlantSet, build_plant_set
+from optilc.design.signals import signal_array
 
 __all__ = ["Design", "PlantSet", "build", "build_law", "build_plant_set", "law_of", "plants", "signal_array"]

@@ -1,56 +1,45 @@
-"""A robot spec (plant.kind: planar_manipulator) turned into objects: arm, reference, feedback and laws."""
+"""A robot spec (plant.kind: planar_manipulator) turned into a :class:`~optilc.design.built.Design`.
+
+The arm becomes a :class:`~optilc.models.manipulator.ManipulatorPlant` in the same
+:class:`~optilc.simulation.loop.TwoDofLoop` as every other plant, under the spec's PD feedback
+(:class:`~optilc.models.pd_feedback.PdFeedback`); the reference is the minimum-jerk motion and
+its rates, every trial starts on it; the torque disturbance ``d`` of ``M q'' + ... + d = u`` is
+the loop's input disturbance ``-d``. ``verify.actual`` is another arm, and an ``uncertainty``
+set of ``vertices`` is a list of arms (:func:`arm_set`).
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from optilc.design.built import Design
+from optilc.design.signals import signal_array
 from optilc.errors import SpecError
-from optilc.laws.adaptive import RobotLaw
-from optilc.models.manipulator import PlanarManipulator
-from optilc.models.trajectories import JointTrajectory
-from optilc.simulation.robot import _as_matrix
+from optilc.laws.adaptive import Ailc, AilcBaseline, PdIlc, RobotLaw
+from optilc.laws.q_filter import ZeroPhaseLowPass
+from optilc.models.manipulator import ManipulatorPlant, PlanarManipulator, StribeckFriction
+from optilc.models.pd_feedback import PdFeedback
+from optilc.models.trajectories import minimum_jerk
+from optilc.simulation.disturbances import Disturbances
+from optilc.simulation.loop import TwoDofLoop
 
-__all__ = ['RobotDesign', 'build', 'law_from_spec']
+__all__ = ["arm", "arm_set", "build", "law_from_spec"]
 
-@dataclass(frozen=True, eq=False)
-class RobotDesign:
-    """A robot spec turned into objects: arm, reference, disturbance, feedback and laws.
 
-    Attributes
-    ----------
-    spec : DesignSpec
-    plant : PlanarManipulator
-    trajectory : JointTrajectory
-    disturbance : (N, n) ndarray
-        Repetitive disturbance torque d(t_k), N m (zeros when the spec gives none).
-    L : (n, n) ndarray
-        PD feedback gain, N m s/rad.
-    a : float
-        z = e' + a e, 1/s.
-    laws : tuple of RobotLaw
-        The primary law (``learning``) first, then the ``compare`` laws.
-    trials : int
-    substeps : int
-    """
-
-    spec: object
-    plant: PlanarManipulator
-    trajectory: JointTrajectory
-    disturbance: np.ndarray
-    L: np.ndarray
-    a: float
-    laws: tuple
-    trials: int
-    substeps: int
+def arm(model, *, path: str) -> PlanarManipulator:
+    """The arm of a ``planar_manipulator`` section (``plant``, ``verify.actual``, a vertex)."""
+    friction = None
+    if model.friction is not None:
+        friction = [StribeckFriction(fbrk=f.fbrk, fc=f.fc, f=f.f, vst=f.vst, vcoul=f.vcoul) for f in model.friction]
+    try:
+        return PlanarManipulator(masses=model.masses, lengths=model.lengths, com=model.com, inertia=model.inertia,
+                                 rotor_inertia=model.rotor_inertia, friction=friction, gravity=model.gravity)
+    except SpecError as error:
+        raise SpecError(error.message, path=f"{path}.{error.path}" if error.path else path) from None
 
 
 def law_from_spec(section, *, path: str) -> RobotLaw:
     """A robot law from its spec section (PdIlcSpec, AilcSpec or AilcBaselineSpec)."""
-    from optilc.laws.adaptive import Ailc, AilcBaseline, PdIlc
-    from optilc.laws.q_filter import ZeroPhaseLowPass
-
     q = None
     if section.q_filter is not None:
         q = ZeroPhaseLowPass(cutoff=section.q_filter.cutoff, order=section.q_filter.order)
@@ -65,8 +54,19 @@ def law_from_spec(section, *, path: str) -> RobotLaw:
         raise SpecError(error.message, path=(error.path or "learning").replace("learning", path, 1)) from None
 
 
-def build(spec) -> RobotDesign:
-    """Build the robot design of a validated spec with ``plant.kind: planar_manipulator``.
+def checked_law(section, *, arm_model: PlanarManipulator, path: str) -> RobotLaw:
+    """:func:`law_from_spec` with gamma and theta0 checked against the arm's 3n friction parameters."""
+    law = law_from_spec(section, path=path)
+    try:
+        law.initial_theta(arm_model.n_theta)
+        law.gamma_vector(arm_model.n_theta)
+    except SpecError as error:
+        raise SpecError(error.message, path=error.path.replace("learning", path, 1)) from None
+    return law
+
+
+def build(spec) -> Design:
+    """The design of a validated robot spec: arm in its PD loop, motion, disturbance, law, actual arm, set.
 
     Raises
     ------
@@ -74,36 +74,68 @@ def build(spec) -> RobotDesign:
         With the key path, for values the schema cannot check (e.g. a disturbance expression
         that is not finite on the time grid).
     """
-    from optilc.design.builder import signal_array
-    from optilc.models.manipulator import StribeckFriction
-    from optilc.models.trajectories import minimum_jerk
-
-    model = spec.plant
-    friction = None
-    if model.friction is not None:
-        friction = [StribeckFriction(fbrk=f.fbrk, fc=f.fc, f=f.f, vst=f.vst, vcoul=f.vcoul) for f in model.friction]
-    try:
-        plant = PlanarManipulator(masses=model.masses, lengths=model.lengths, com=model.com, inertia=model.inertia,
-                                  rotor_inertia=model.rotor_inertia, friction=friction, gravity=model.gravity)
-    except SpecError as error:
-        raise SpecError(error.message, path=f"plant.{error.path}" if error.path else "plant") from None
+    design_arm = arm(spec.plant, path="plant")
     task = spec.task
     trajectory = minimum_jerk(task.waypoints, task.move_times, task.dwell_times, dt=task.dt, path="task")
-    disturbance = np.zeros((trajectory.samples, plant.n))
-    if model.disturbance is not None:
-        disturbance = signal_array(model.disturbance, t=trajectory.t, channels=plant.n, path="plant.disturbance",
-                                   base_dir=spec.base_dir)
-        if not np.all(np.isfinite(disturbance)):
+    plant = ManipulatorPlant(arm=design_arm, dt=task.dt, substeps=task.substeps,
+                             initial_state=np.concatenate([trajectory.q[0], trajectory.qd[0]]))
+    feedback = PdFeedback(L=spec.feedback.L, a=spec.feedback.a, dt=task.dt, channels=design_arm.n)
+    loop = TwoDofLoop(plant=plant, feedback=feedback)
+    torque = None
+    if spec.plant.disturbance is not None:
+        torque = signal_array(spec.plant.disturbance, t=trajectory.t, channels=design_arm.n,
+                              path="plant.disturbance", base_dir=spec.base_dir)
+        if not np.all(np.isfinite(torque)):
             raise SpecError("expected finite torques on the whole motion, got NaN or inf", path="plant.disturbance")
-    L = _as_matrix(spec.feedback.L, plant.n, "feedback.L")
-    laws = [law_from_spec(spec.learning, path="learning")]
-    laws += [law_from_spec(item, path=f"compare[{i}]") for i, item in enumerate(spec.compare or ())]
-    for index, law in enumerate(laws):
-        where = "learning" if index == 0 else f"compare[{index - 1}]"
-        try:
-            law.initial_theta(plant.n_theta)
-            law.gamma_vector(plant.n_theta)
-        except SpecError as error:
-            raise SpecError(error.message, path=error.path.replace("learning", where, 1)) from None
-    return RobotDesign(spec=spec, plant=plant, trajectory=trajectory, disturbance=disturbance, L=L,
-                       a=float(spec.feedback.a), laws=tuple(laws), trials=spec.verify.trials, substeps=task.substeps)
+    noise = spec.verify.noise
+    disturbances = Disturbances(input=None if torque is None else -torque, noise_std=noise.output_std,
+                                seed=noise.seed, output_varying_std=noise.output_disturbance_std,
+                                input_varying_std=noise.input_disturbance_std, varying_pole=noise.disturbance_pole)
+    actual_loop = None
+    if spec.verify.actual is not None:
+        actual_loop = loop.with_plant(plant.with_arm(arm(spec.verify.actual, path="verify.actual")))
+    law = checked_law(spec.learning, arm_model=design_arm, path="learning")
+    for index, item in enumerate(spec.compare or ()):
+        checked_law(item, arm_model=design_arm, path=f"compare[{index}]")
+    return Design(spec=spec, loop=loop, actual_loop=actual_loop, law=law, t=trajectory.t, reference=trajectory.q,
+                  disturbances=disturbances, plant_set=arm_set(spec, loop), reference_rate=trajectory.qd,
+                  reference_acceleration=trajectory.qdd, trajectory=trajectory)
+
+
+def arm_set(spec, loop: TwoDofLoop):
+    """The plant set of a robot spec's ``uncertainty: {kind: vertices, plants: [arms]}`` (None without one).
+
+    The arms are not *covered* by a certificate (the composite-energy argument assumes the
+    controller's M, C and G are the arm's own): they are verified. ``drawn`` holds the listed
+    arms, then ``samples`` arms whose parameters (masses, lengths, centres of mass, inertias,
+    friction) are random convex combinations of theirs (seeded).
+    """
+    from optilc.design.plant_sets import PlantSet
+
+    uncertainty = spec.uncertainty
+    if uncertainty is None:
+        return None
+    vertices = [arm(model, path=f"uncertainty.plants[{i}]") for i, model in enumerate(uncertainty.plants)]
+    rng = np.random.default_rng(uncertainty.seed)
+    drawn = list(vertices)
+    for _ in range(uncertainty.samples):
+        weights = rng.dirichlet(np.ones(len(vertices)))
+        drawn.append(_combination(vertices, weights))
+    loops = tuple(loop.with_plant(loop.plant.with_arm(item)) for item in drawn)
+    return PlantSet(kind="vertices", description=f"{len(vertices)} listed arm(s) and {uncertainty.samples} random "
+                    "convex combinations of their parameters (verified by trials; the composite-energy argument "
+                    "covers only the arm the controller models)", covered=(), drawn=loops, proof=False)
+
+
+def _combination(arms, weights) -> PlanarManipulator:
+    """The arm whose parameters are ``sum_i w_i p_i`` of the arms' parameters."""
+    def mix(values):
+        return np.tensordot(weights, np.asarray(values, dtype=float), axes=1)
+
+    keys = ("masses", "lengths", "com", "inertia", "rotor_inertia")
+    parts = {key: mix([getattr(item, key) for item in arms]) for key in keys}
+    friction = [StribeckFriction(**{name: float(mix([[getattr(f, name) for f in item.joint_friction][j]
+                                                     for item in arms]))
+                                    for name in ("fbrk", "fc", "f", "vst", "vcoul")})
+                for j in range(arms[0].n)]
+    return PlanarManipulator(**parts, friction=friction, gravity=float(mix([item.gravity for item in arms])))

@@ -92,7 +92,8 @@ class History:
 
 def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
         actual: TwoDofLoop | None = None, disturbances: Disturbances | None = None,
-        u0: np.ndarray | None = None, progress: bool = False) -> History:
+        u0: np.ndarray | None = None, progress: bool = False, reference_rate: np.ndarray | None = None,
+        reference_acceleration: np.ndarray | None = None) -> History:
     """Run ``trials`` learning trials after trial 0 and return their History.
 
     Parameters
@@ -113,6 +114,14 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
         Feed-forward of trial 0 (default zero).
     progress : bool
         Print one line per trial on stderr.
+    reference_rate, reference_acceleration : (N, ny) ndarray, optional
+        ``r'`` and ``r''``, for a loop with a PD feedback and for laws with in-trial dynamics.
+
+    Notes
+    -----
+    A law with in-trial dynamics (``law.in_trial(problem)`` returns a term, see
+    :mod:`optilc.simulation.loop`) starts each trial from ``law.in_trial_state(workspace)``;
+    its update reads what the term recorded from ``trial.in_trial``.
 
     Returns
     -------
@@ -127,8 +136,10 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
     if (plant_loop.nu, plant_loop.ny, plant_loop.learned_channels) != (loop.nu, loop.ny, loop.learned_channels) \
             or abs(plant_loop.dt - loop.dt) > 1e-12 * loop.dt:
         raise DimensionError("the actual loop must have the design loop's channels, structure and sample time")
-    workspace = law.init(LearningProblem(loop=loop, samples=samples, reference=reference,
-                                         disturbances=disturbances))
+    problem = LearningProblem(loop=loop, samples=samples, reference=reference, disturbances=disturbances,
+                              reference_rate=reference_rate, reference_acceleration=reference_acceleration)
+    workspace = law.init(problem)
+    in_trial = law.in_trial(problem) if hasattr(law, "in_trial") else None
     channels = loop.learned_channels
     u = np.zeros((samples, channels)) if u0 is None else _as_signal(u0, samples, channels, "u0").copy()
     rng = np.random.default_rng(disturbances.seed)
@@ -136,8 +147,10 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
     for k in range(trials + 1):
         params.append(law.state(workspace) if hasattr(law, "state") else None)
         noise, output, inputs = disturbances.trial_signals(rng, samples, loop.ny, loop.nu)
-        record = plant_loop.simulate(u, reference, output_disturbance=output, input_disturbance=inputs,
-                                     noise=noise)
+        record = plant_loop.simulate(
+            u, reference, output_disturbance=output, input_disturbance=inputs, noise=noise,
+            reference_rate=reference_rate, reference_acceleration=reference_acceleration, in_trial=in_trial,
+            in_trial_state=None if in_trial is None else law.in_trial_state(workspace))
         records.append(record)
         if progress:
             print(f"optilc: trial {k:3d}: error norm {np.linalg.norm(record.e):.4e}", file=sys.stderr)

@@ -21,10 +21,21 @@ An optional :class:`Actuator` sits between the controller and the plant: the com
 ``u_ff + u_fb`` passes a rate limiter and then a saturation before the input disturbance is
 added, ``plant input = sat(rate_limit(u_ff + u_fb)) + d``.
 
+A feedback that reads the error rate (:class:`optilc.models.pd_feedback.PdFeedback`, the robot
+loop) gets ``e' = r' - y'`` from the reference rate and the plant's ``output_rate``.
+
+A learning law may have **in-trial dynamics** (the adaptive robot laws): controller states ``s``
+and a control term compiled into the same step, beside its between-trial update. The law hands
+the trial an object with ``states`` (int), ``recorded`` (``(name, size)`` pairs) and
+``step(x=, e=, e_rate=, r=, r_rate=, r_acc=, s=) -> (u_term, s_next, recorded column)``; the
+step sees the plant state (measured joint angles and rates, without noise). Then::
+
+    plant input = (u_fb + u_term) + u_ff + d,     s(k+1) = s_next
+
 One sample of the loop is a CasADi SX function (MX when the plant integrates with CVODES) of
-``z = [x_plant; x_controller; u_applied(previous)]`` and ``w = [u_ff; r; v; d; n]``;
-``mapaccum`` turns it into one compiled function over the whole trial, so there is no Python
-loop over samples.
+``z = [x_plant; x_controller; u_applied(previous); s]`` and ``w = [u_ff; r; v; d; n]`` (plus
+``[r'; r'']`` when the feedback or an in-trial term reads them); ``mapaccum`` turns it into one
+compiled function over the whole trial, so there is no Python loop over samples.
 """
 
 from __future__ import annotations
@@ -64,6 +75,9 @@ class TrialRecord:
         (then it equals ``u_ff + u_fb``).
     setpoint : (N, ny) ndarray or None
         Pre-filter structure: the set-point the loop tracked, ``s = Q r + rho``; None otherwise.
+    in_trial : dict of str to (N, size) ndarray, or None
+        What a law's in-trial dynamics recorded per sample (``recorded`` names, e.g. ``z``,
+        ``u_c``, ``theta`` of the adaptive robot laws); None without in-trial dynamics.
     """
 
     y: np.ndarray
@@ -73,6 +87,7 @@ class TrialRecord:
     u_fb: np.ndarray
     u_applied: np.ndarray | None = None
     setpoint: np.ndarray | None = None
+    in_trial: dict | None = None
 
     @property
     def u(self) -> np.ndarray:
@@ -159,8 +174,13 @@ class TwoDofLoop:
 
     @property
     def nonlinear_plant(self) -> bool:
-        """True when the plant is non-linear (an ode plant: its analysis uses a linearisation)."""
-        return hasattr(self.plant, "linearise")
+        """True when the plant is non-linear (an ode plant, whose analysis uses a linearisation, or an arm)."""
+        return hasattr(self.plant, "linearise") or getattr(self.plant, "nonlinear", False)
+
+    @property
+    def uses_error_rate(self) -> bool:
+        """True when the feedback reads ``e' = r' - y'`` (a PD feedback): trials need the reference rate."""
+        return getattr(self.feedback, "uses_error_rate", False)
 
     @property
     def nonlinear(self) -> bool:
@@ -188,6 +208,11 @@ class TwoDofLoop:
         """
         import control
 
+        if self.uses_error_rate or not hasattr(self.plant, "system"):
+            raise SpecError("this loop has no transfer function from the learned input (a PD feedback on the "
+                            "measured rates, or a plant without a linear model): linear laws and their lifted "
+                            "certificate need an LTI plant and feedback; learn with a robot law (pd_ilc, ailc, "
+                            "ailc_baseline)", path="learning.law")
         if self.structure == "prefilter":
             from optilc.models.prefilter import complementary_sensitivity
 
@@ -202,7 +227,11 @@ class TwoDofLoop:
         return TwoDofLoop(plant=plant, feedback=self.feedback, structure=self.structure, actuator=self.actuator,
                           prefilter=self.prefilter)
 
-    def _step_function(self):
+    def needs_reference_rates(self, in_trial=None) -> bool:
+        """True when a trial needs ``r'`` and ``r''`` (error-rate feedback or in-trial dynamics)."""
+        return self.uses_error_rate or in_trial is not None
+
+    def _step_function(self, in_trial=None):
         import casadi as ca
 
         p, k = self.plant, self.feedback
@@ -210,12 +239,20 @@ class TwoDofLoop:
         nu, ny = p.nu, p.ny
         nk = 0 if k is None else k.nx
         na = 0 if self.actuator is None else nu
-        x, xk, xa = kind.sym("x", p.nx), kind.sym("xk", nk), kind.sym("xa", na)
+        ns = 0 if in_trial is None else in_trial.states
+        x, xk, xa, s = kind.sym("x", p.nx), kind.sym("xk", nk), kind.sym("xa", na), kind.sym("s", ns)
         u_ff, r, v, d, n = (kind.sym(s, m) for s, m in
                             (("u_ff", nu), ("r", ny), ("v", ny), ("d", nu), ("n", ny)))
+        rates = self.needs_reference_rates(in_trial)
+        r_rate, r_acc = (kind.sym("r_rate", ny if rates else 0), kind.sym("r_acc", ny if rates else 0))
+        e_rate = r_rate - p.output_rate(x) if rates else None
 
         def controller_output(error):
-            return kind.zeros(nu) if k is None else k.output(xk, error)
+            if k is None:
+                return kind.zeros(nu)
+            if self.uses_error_rate:
+                return k.output_from_error(error, e_rate)[0]
+            return k.output(xk, error)
 
         if p.feedthrough:
             # K strictly proper here (checked in __post_init__): u_fb(t) needs no e(t).
@@ -226,32 +263,41 @@ class TwoDofLoop:
             y = p.output(x, kind.zeros(nu)) + v
             e_m = r - y - n
             u_fb = controller_output(e_m)
+        command, s_next, recorded = u_ff + u_fb, s, kind(0, 1)
+        if in_trial is not None:
+            u_term, s_next, recorded = in_trial.step(x=x, e=e_m, e_rate=e_rate, r=r, r_rate=r_rate, r_acc=r_acc,
+                                                     s=s)
+            command = u_fb + u_term + u_ff
         if self.actuator is None:
-            applied, xa_next = u_ff + u_fb, xa
+            applied, xa_next = command, xa
         else:
-            applied, xa_next = self.actuator.apply(u_ff + u_fb, xa, p.dt)
+            applied, xa_next = self.actuator.apply(command, xa, p.dt)
         x_next = p.transition(x, applied + d)
-        xk_next = xk if k is None else k.transition(xk, e_m)
-        z, w = ca.vertcat(x, xk, xa), ca.vertcat(u_ff, r, v, d, n)
-        return ca.Function("loop_step", [z, w], [ca.vertcat(x_next, xk_next, xa_next),
-                                                 ca.vertcat(y, u_fb, e_m, applied)],
+        xk_next = xk if k is None or k.nx == 0 else k.transition(xk, e_m)
+        z, w = ca.vertcat(x, xk, xa, s), ca.vertcat(u_ff, r, v, d, n, r_rate, r_acc)
+        return ca.Function("loop_step", [z, w], [ca.vertcat(x_next, xk_next, xa_next, s_next),
+                                                 ca.vertcat(y, u_fb, e_m, applied, recorded)],
                            ["z", "w"], ["z_next", "out"])
 
-    def trial_function(self, samples: int):
+    def trial_function(self, samples: int, in_trial=None):
         """Compiled CasADi function ``(z0, W) -> (Z, OUT)`` over ``samples`` samples (cached).
 
-        ``W`` is (nu + 3 ny + nu, N) with columns ``[u_ff; r; v; d; n]``; ``OUT`` is
-        (2 ny + 2 nu, N) with columns ``[y; u_fb; e_measured; u_applied]``; the state ``z`` is
-        ``[x_plant; x_controller; x_actuator]`` (see :meth:`initial_state`).
+        ``W`` is (nu + 3 ny + nu, N) with columns ``[u_ff; r; v; d; n]`` (then ``[r'; r'']`` when
+        :meth:`needs_reference_rates`); ``OUT`` is (2 ny + 2 nu + recorded, N) with columns
+        ``[y; u_fb; e_measured; u_applied; recorded by the in-trial term]``; the state ``z`` is
+        ``[x_plant; x_controller; x_actuator; s]`` (see :meth:`initial_state`).
         """
-        if samples not in self._trial_functions:
-            self._trial_functions[samples] = self._step_function().mapaccum("loop_trial", samples)
-        return self._trial_functions[samples]
+        key = (samples, in_trial)
+        if key not in self._trial_functions:
+            self._trial_functions[key] = self._step_function(in_trial).mapaccum("loop_trial", samples)
+        return self._trial_functions[key]
 
     def simulate(self, u_ff: np.ndarray, reference: np.ndarray, *,
                  output_disturbance: np.ndarray | None = None,
                  input_disturbance: np.ndarray | None = None,
-                 noise: np.ndarray | None = None) -> TrialRecord:
+                 noise: np.ndarray | None = None, reference_rate: np.ndarray | None = None,
+                 reference_acceleration: np.ndarray | None = None, in_trial=None,
+                 in_trial_state: np.ndarray | None = None) -> TrialRecord:
         """Simulate one trial from the plant's initial state (controller at rest).
 
         Parameters
@@ -261,6 +307,10 @@ class TwoDofLoop:
         reference : (N, ny) ndarray
         output_disturbance, noise : (N, ny) ndarray, optional
         input_disturbance : (N, nu) ndarray, optional
+        reference_rate, reference_acceleration : (N, ny) ndarray, optional
+            ``r'`` and ``r''``; required by an error-rate feedback and by in-trial dynamics.
+        in_trial : in-trial dynamics of a law, optional
+            See the module docstring; ``in_trial_state`` (states,) is its state at t = 0.
 
         Returns
         -------
@@ -272,18 +322,26 @@ class TwoDofLoop:
         v = _as_signal(output_disturbance, samples, self.ny, "output_disturbance")
         d = _as_signal(input_disturbance, samples, self.nu, "input_disturbance")
         n = _as_signal(noise, samples, self.ny, "noise")
-        z0 = self.initial_state()
+        rates = []
+        if self.needs_reference_rates(in_trial):
+            if reference_rate is None or reference_acceleration is None:
+                raise DimensionError("this loop reads the reference rate and acceleration (a PD feedback or a "
+                                     "law with in-trial dynamics): give reference_rate and reference_acceleration")
+            rates = [_as_signal(reference_rate, samples, self.ny, "reference_rate"),
+                     _as_signal(reference_acceleration, samples, self.ny, "reference_acceleration")]
+        z0 = self.initial_state(in_trial, in_trial_state)
         setpoint = None
         if self.structure == "prefilter":
             setpoint = self.prefilter.apply(reference) + u_ff
-            columns = np.hstack([np.zeros((samples, self.nu)), setpoint, v, d, n]).T
+            columns = np.hstack([np.zeros((samples, self.nu)), setpoint, v, d, n, *rates]).T
         else:
-            columns = np.hstack([u_ff, reference, v, d, n]).T
-        _, out = self.trial_function(samples)(z0, columns)
+            columns = np.hstack([u_ff, reference, v, d, n, *rates]).T
+        _, out = self.trial_function(samples, in_trial)(z0, columns)
         out = np.asarray(out).T
         ny, nu = self.ny, self.nu
         y, u_fb, e_m = out[:, :ny], out[:, ny:ny + nu], out[:, ny + nu:2 * ny + nu]
-        applied = out[:, 2 * ny + nu:]
+        applied = out[:, 2 * ny + nu:2 * ny + 2 * nu]
+        recorded = _recorded(out[:, 2 * ny + 2 * nu:], in_trial)
         if not np.all(np.isfinite(out)):
             from optilc.errors import SolverFailure
 
@@ -293,14 +351,32 @@ class TwoDofLoop:
             e_m = reference - y - n
         return TrialRecord(y=y, e=reference - y, e_measured=e_m, u_ff=u_ff.copy(), u_fb=u_fb,
                            u_applied=None if self.actuator is None and setpoint is None else applied,
-                           setpoint=setpoint)
+                           setpoint=setpoint, in_trial=recorded)
 
-    def initial_state(self) -> np.ndarray:
+    def initial_state(self, in_trial=None, in_trial_state: np.ndarray | None = None) -> np.ndarray:
         """(nz,) state of the loop at the start of every trial: plant x0, controller and
-        actuator at rest."""
+        actuator at rest, then the in-trial states of a law (``in_trial_state``)."""
         nk = 0 if self.feedback is None else self.feedback.nx
         na = 0 if self.actuator is None else self.nu
-        return np.concatenate([self.plant.x0, np.zeros(nk), np.zeros(na)])
+        parts = [self.plant.x0, np.zeros(nk), np.zeros(na)]
+        if in_trial is not None:
+            state = np.zeros(in_trial.states) if in_trial_state is None else \
+                np.asarray(in_trial_state, dtype=float).reshape(-1)
+            if state.size != in_trial.states:
+                raise DimensionError(f"in_trial_state: expected {in_trial.states} values, got {state.size}")
+            parts.append(state)
+        return np.concatenate(parts)
+
+
+def _recorded(columns: np.ndarray, in_trial) -> dict | None:
+    """Split the in-trial term's recorded columns (N, total) by its ``recorded`` (name, size) pairs."""
+    if in_trial is None:
+        return None
+    out, start = {}, 0
+    for name, size in in_trial.recorded:
+        out[name] = columns[:, start:start + size]
+        start += size
+    return out
 
 
 def _as_signal(signal, samples: int | None, channels: int, name: str) -> np.ndarray:

@@ -14,6 +14,7 @@ from optilc.simulation.loop import TwoDofLoop
 
 __all__ = ['LearningProblem']
 
+
 @dataclass(frozen=True, eq=False)
 class LearningProblem:
     """What the law may know: the design loop, the trial length and its lifted model.
@@ -29,12 +30,17 @@ class LearningProblem:
         builds the trial map ``u_ff -> y`` from it); None when not given.
     disturbances : Disturbances or None
         The task's repetitive disturbances (same use); None when not given.
+    reference_rate, reference_acceleration : (N, ny) ndarray or None
+        ``r'`` and ``r''`` of the task (a joint motion's rates), for error-rate feedback and
+        laws with in-trial dynamics; None when the task gives none.
     """
 
     loop: TwoDofLoop
     samples: int
     reference: np.ndarray | None = None
     disturbances: Disturbances | None = None
+    reference_rate: np.ndarray | None = None
+    reference_acceleration: np.ndarray | None = None
     _lifted: dict = field(default_factory=dict, repr=False)
 
     @property
