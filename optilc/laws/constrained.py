@@ -476,7 +476,7 @@ class _QP(ABC):
     def solve(self, u: np.ndarray, e: np.ndarray, base: np.ndarray | None, *, warm: bool) -> _Solution:
         import osqp
 
-        from optilc.laws.least_squares import _silenced_c_stdout
+        from optilc.laws.qp_support import _silenced_c_stdout
 
         n, d = self.window, self.delay
         qe, s, r = float(self.law.qe), float(self.law.s), float(self.law.r)
@@ -557,7 +557,7 @@ class _QP(ABC):
 
     def _check_bounds_met(self, x: np.ndarray, offsets: dict) -> None:
         """Reject a 'solved' result that violates a bound by more than VIOLATION_TOLERANCE."""
-        from optilc.laws.least_squares import _relative_gap
+        from optilc.laws.qp_support import _relative_gap
 
         for group, rows in self.rows.items():
             values = rows.matrix @ x + offsets[group]
@@ -570,7 +570,7 @@ class _QP(ABC):
                     f"(now {self.law.eps:g}) or raise max_iter (now {self.law.max_iter})")
 
     def _active(self, x: np.ndarray, offsets: dict) -> tuple[dict, dict]:
-        from optilc.laws.least_squares import _gap
+        from optilc.laws.qp_support import _gap
 
         active, indices = {}, {}
         for group, rows in self.rows.items():
@@ -877,20 +877,20 @@ def _samples(count: int) -> str:
 
 
 def _violation_tolerance() -> float:
-    from optilc.laws.least_squares import VIOLATION_TOLERANCE
+    from optilc.laws.qp_support import VIOLATION_TOLERANCE
 
     return VIOLATION_TOLERANCE
 
 
 def _slack(bound: float) -> float:
     """Tolerance of a bound check: VIOLATION_TOLERANCE of max(1, |bound|)."""
-    from optilc.laws.least_squares import VIOLATION_TOLERANCE
+    from optilc.laws.qp_support import VIOLATION_TOLERANCE
 
     return VIOLATION_TOLERANCE * max(1.0, abs(bound)) if math.isfinite(bound) else 0.0
 
 
 def _join(parts, *, last: str = "and") -> str:
-    from optilc.laws.least_squares import _join as join
+    from optilc.laws.qp_support import _join as join
 
     return join(parts, last=last)
 
