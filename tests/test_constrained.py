@@ -11,7 +11,8 @@ import pytest
 import optilc
 from optilc import Disturbances, LearningProblem
 from optilc.errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
-from optilc.laws.constrained import ConstrainedNormOptimal, input_sensitivity
+from optilc.laws.constrained import ConstrainedNormOptimal
+from optilc.laws.constrained_formulations import input_sensitivity
 from optilc.laws.norm_optimal import NormOptimal
 from optilc.models.lifted import markov_parameters, toeplitz_blocks
 
@@ -386,7 +387,7 @@ def small_case(name, example_loop):
 def test_closed_loop_state_space_has_the_loops_markov_parameters(case, example_loop):
     import control
 
-    from optilc.laws.constrained import closed_loop_matrices
+    from optilc.laws.constrained_formulations import closed_loop_matrices
 
     loop, _, _ = small_case(case, example_loop)
     A, B, Cy, Dy, Cu = closed_loop_matrices(loop)

@@ -13,7 +13,7 @@ from optilc import LearningProblem, PType, assess, certify, run, spec
 from optilc.analysis.certificate import parameter_iteration
 from optilc.design.builder import build
 from optilc.errors import SpecError
-from optilc.laws.least_squares import FitBounds
+from optilc.laws.fit_bounds import FitBounds
 from optilc.laws.parameterised import Parameterised
 from optilc.models.basis import BasisContext, Constant, Exponential, PowerExponential
 from optilc.studies.task_generalisation import generalisation

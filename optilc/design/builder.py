@@ -226,7 +226,7 @@ def synthesise_law(learning, *, loop: TwoDofLoop, plant_set, samples: int):
         result = robust_eta(vertices, objective=learning.objective)
         return PType(eta=np.asarray(result.eta), delay=learning.delay), result
     if law_name == "target":
-        from optilc.synthesis.robust import design_target, eta_from_target
+        from optilc.synthesis.target_dynamics import design_target, eta_from_target
 
         hhat = nominal.lifted(delay).first_markov
         sigma_m = 0.0 if plant_set is None or plant_set.sigma_m is None else plant_set.sigma_m
@@ -309,7 +309,7 @@ def build_law(learning, *, base_dir: Path, t: np.ndarray | None = None, dt: floa
 
 
 def _parameterised_law(learning, *, base_dir, t, dt, reference, variables) -> LearningLaw:
-    from optilc.laws.least_squares import FitBounds
+    from optilc.laws.fit_bounds import FitBounds
     from optilc.laws.parameterised import Parameterised
     from optilc.models import basis
 

@@ -9,7 +9,8 @@ from optilc.laws.adaptive import Ailc, AilcBaseline, PdIlc, RobotLaw
 from optilc.laws.base import LearningLaw, LinearLearning, Workspace
 from optilc.laws.constrained import ConstrainedNormOptimal
 from optilc.laws.fir import FirLaw
-from optilc.laws.least_squares import ConstrainedLeastSquares, FitBounds, FitResult
+from optilc.laws.fit_bounds import FitBounds
+from optilc.laws.least_squares import ConstrainedLeastSquares, FitResult
 from optilc.laws.lifted_matrix import LiftedMatrix
 from optilc.laws.newton import NewtonIlc
 from optilc.laws.norm_optimal import NormOptimal

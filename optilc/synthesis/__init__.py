@@ -3,19 +3,19 @@
 Names are re-exported lazily (PEP 562), so importing one synthesis module does not import the
 solvers of the others (DESIGN.md, start-up). The constrained least squares that parameterised laws
 solve every trial (``ConstrainedLeastSquares``, ``FitBounds``, ``FitResult``) live with the laws, in
-:mod:`optilc.laws.least_squares`.
+:mod:`optilc.laws.least_squares` and :mod:`optilc.laws.fit_bounds`.
 """
 
 _EXPORTS = {
     "ConstrainedLeastSquares": "optilc.laws.least_squares",
-    "FitBounds": "optilc.laws.least_squares",
+    "FitBounds": "optilc.laws.fit_bounds",
     "FitResult": "optilc.laws.least_squares",
-    "RobustCertificate": "robust",
-    "RobustGain": "robust",
-    "SampledWorstCase": "robust",
-    "TargetGain": "robust",
-    "design_target": "robust",
-    "eta_from_target": "robust",
+    "RobustCertificate": "robust_certificates",
+    "RobustGain": "robust_certificates",
+    "SampledWorstCase": "robust_certificates",
+    "TargetGain": "robust_certificates",
+    "design_target": "target_dynamics",
+    "eta_from_target": "target_dynamics",
     "robust_eta": "robust",
     "LiftedDesign": "lifted",
     "lifted_matrix": "lifted",
