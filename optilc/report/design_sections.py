@@ -1,0 +1,465 @@
+"""The HTML sections of a design report that :func:`optilc.report.model.build` assembles:
+design, pre-filter, certificate, synthesis, plant set, noise, drawn plants, parameterised
+feed-forward and verification runs, with the few summaries they share with summary.json."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from optilc.report.sections import section as _section
+
+if TYPE_CHECKING:
+    from optilc.report.model import Verification
+
+
+# ---------------------------------------------------------------------------------------------
+# HTML sections
+# ---------------------------------------------------------------------------------------------
+
+
+def _signal_text(value) -> str:
+    if value is None:
+        return "none"
+    if isinstance(value, (list, tuple)):
+        return "; ".join(_signal_text(v) for v in value)
+    if isinstance(value, float):
+        return f"{value:g}"
+    text = getattr(value, "text", None)
+    return text if text is not None else f"CSV {value.csv} (column {value.column})"
+
+
+def _design_section(design) -> dict:
+    spec, loop = design.spec, design.loop
+    feedback = loop.feedback.description if loop.feedback is not None else "none (open loop)"
+    parameters = ", ".join(f"{k} = {_short(v)}" for k, v in design.law.parameters().items())
+    rows = [
+        ["plant", loop.plant.description],
+        ["feedback K", feedback],
+        ["structure", _structure_text(loop)],
+        ["actuator", "none (input applied as commanded)" if getattr(loop, "actuator", None) is None
+         else loop.actuator.description],
+        ["sample time", f"{loop.dt:g} s"],
+        ["trial length", f"{design.t.size} samples ({design.t[-1]:g} s)"],
+        ["reference", _signal_text(spec.task.reference)],
+        ["output disturbance", _signal_text(spec.task.disturbance.output)],
+        ["input disturbance", _signal_text(spec.task.disturbance.input)],
+        ["measurement noise", f"std {spec.verify.noise.output_std:g}, seed {spec.verify.noise.seed}"],
+        ["learning law", design.law.name],
+        ["law parameters", parameters],
+        ["verification trials", str(design.trials)],
+        ["actual plant", design.actual_loop.plant.description if design.actual_loop else "none (design model only)"],
+    ]
+    paragraphs = [spec.description] if spec.description else []
+    if loop.nonlinear_plant:
+        paragraphs.append(_ode_plant_text(loop.plant))
+    return _section("design", "Design", paragraphs=paragraphs,
+                    tables=[{"caption": "What was designed", "columns": ["item", "value"], "rows": rows}])
+
+
+def _ode_plant_text(plant) -> str:
+    """The equations of a non-linear plant as the spec gave them, and what the analysis uses."""
+    states = "; ".join(f"{name}' = {expression.text}" if plant.continuous else f"{name}(k+1) = {expression.text}"
+                       for name, expression in zip(plant.state_names, plant.rhs))
+    outputs = "; ".join(f"{name} = {expression.text}" for name, expression in
+                        zip(plant.output_names, plant.output_expressions))
+    parameters = ", ".join(f"{name} = {value:g}" for name, value in plant.parameters.items()) or "none"
+    return (f"Non-linear plant: {states}; outputs {outputs}; parameters {parameters}; initial state "
+            f"{', '.join(f'{n} = {v:g}' for n, v in zip(plant.state_names, plant.initial_state))}. "
+            "The learning laws and the certificate use its linearisation at the initial state with zero "
+            "input (exact CasADi Jacobians of the one-sample map); every trial runs the non-linear plant.")
+
+
+def _structure_text(loop) -> str:
+    if loop.structure == "prefilter":
+        return "prefilter (Fig. 5.2a): s = Q r + rho, u = K (s - y); the law learns rho"
+    return (f"{loop.structure}: u = u_ff + K (r - y)" if loop.feedback is not None
+            else f"{loop.structure}: u = u_ff")
+
+
+def _active_constraints(history) -> list | None:
+    """Per trial, the bounds active in the update that produced it (laws that report them)."""
+    if not history.params or not any(isinstance(p, dict) and "active" in p for p in history.params):
+        return None
+    return [dict(p.get("active", {})) if isinstance(p, dict) else {} for p in history.params]
+
+
+def _prefilter_section(design, data: dict, history, figures) -> dict:
+    """Why the pre-filter structure, what Q is, and cond(H) of G against that of T (computed)."""
+    rows = [
+        ["Q(s)", "Ke (alpha s + 1) / (beta s + 1)" if data["beta"] > 0 else "Ke (a pure gain)"],
+        ["alpha, beta", f"{data['alpha']:g} s, {data['beta']:g} s"],
+        ["discretisation", f"{data['method']} at dt = {design.loop.dt:g} s"],
+        ["position error e_p = 1 - T(1)", ", ".join(f"{v:.4g}" for v in data["position_error"])],
+        ["Ke", ", ".join(f"{v:.4g}" for v in data["gain"])
+         + (" (auto: 1 / (1 - e_p))" if data["gain_source"] == "auto" else " (given)")],
+        ["largest pole magnitude of G / of the closed loop",
+         f"{data['open_loop_pole_radius']:.4g} / {data['closed_loop_pole_radius']:.4g}"],
+        ["cond(H) of the open-loop plant G", _finite(data["open_loop_condition"])],
+        ["cond(H) of T = (I + G K)^-1 G K (learned on)", _finite(data["learned_condition"])],
+    ]
+    unstable = ("The plant is open-loop unstable (a pole outside the unit circle), so its own lifted H is badly "
+                "conditioned and learning on it directly would be fragile; " if data["open_loop_unstable"] else "")
+    paragraphs = [
+        "Structure: set-point pre-filter (Fig. 5.2a of [SA], ILC-NOTES section 6). The loop tracks the "
+        "set-point s = Q r + rho, u = K (s - y - n); the law learns the reference correction rho from the task "
+        "error e = r - y, through the complementary sensitivity T = (I + G K)^-1 G K.",
+        unstable + "here learning acts through the stabilised loop T instead (both condition numbers below are "
+        "computed on the lifted matrices of this trial length).",
+        "Learned actions are tied to K: learning changes only the set-point, and the plant input is always K "
+        "applied to the loop error, so u can only be what K makes of s - y. The error converges to zero only "
+        "where T is invertible on the learning window (its first Markov block non-singular), and a faster or "
+        "different input than K produces from the set-point cannot be learned.",
+    ]
+    if not data["computed"]:
+        paragraphs.append("The trial is too long for dense condition numbers (DESIGN.md numerical rules): "
+                          "they are not computed.")
+    first, last = history.trials[0], history.trials[-1]
+    k = len(history.trials) - 1
+    figs = [{"title": "Reference, pre-filtered and learned set-point", "svg": figures.tracking_figure(
+        history.t, history.reference, {"Q r (trial 0 set-point)": first.setpoint,
+                                       f"learned set-point s = Q r + rho (trial {k})": last.setpoint,
+                                       f"output y (trial {k})": last.y}),
+             "caption": "The reference r (dashed), what the pre-filter makes of it, the set-point learning arrived "
+                        "at, and the output it produces."}]
+    return _section("prefilter", "Pre-filter structure", paragraphs=paragraphs, figures=figs,
+                    tables=[{"caption": "Set-point pre-filter and conditioning", "columns": ["item", "value"],
+                             "rows": rows}])
+
+
+def _short(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def _certificate_section(design, certificate, figures) -> dict:
+    c = certificate.convergence
+    rows = [
+        ["spectral radius rho(M)", c.spectral_radius, "asymptotic convergence" if c.asymptotic else "NOT convergent"],
+        ["max singular value ||M||_2", c.max_singular_value, "monotone" if c.monotone else "not proven monotone"],
+        ["transient peak max_k ||M^k||_2 (k <= 200)", _finite(c.transient_peak), None],
+        ["assumed delay d / relative degree m", f"{certificate.delay} / {certificate.relative_degree}", None],
+        ["first Markov block h_d", _short_matrix(certificate.first_markov), None],
+        ["admissible scalar eta (rho < 1)", _range_text(certificate.eta_range_asymptotic), None],
+        ["admissible scalar eta (||.||_2 < 1)", _range_text(certificate.eta_range_monotone), None],
+        ["deadbeat gain h_d^-1", _short_matrix(certificate.deadbeat_gain), None],
+        ["condition number of H", _finite(certificate.condition_number), None],
+        ["plants covered", certificate.plants, "design model only" if certificate.robust is None else None],
+    ]
+    figs = [] if c.eigenvalues.size == 0 else [{
+        "title": "Eigenvalues of the iteration matrix", "svg": figures.eigenvalue_figure(c.eigenvalues),
+        "caption": f"Eigenvalues of {'I - H A' if c.domain == 'error' else 'Q (I - A H)'} and the unit "
+                   "circle: all inside proves asymptotic convergence."}]
+    sweep = _gain_sweep(design, certificate)
+    if sweep is not None:
+        gains, curves, marks = sweep
+        figs.append({"title": "Scalar gain sweep", "svg": figures.gain_sweep_figure(gains, curves, marks=marks),
+                     "caption": "Spectral radius and largest singular value of I - eta H against a scalar "
+                                "learning gain eta, for the assumed delay."})
+    notes = []
+    if c.asymptotic and not c.monotone:
+        notes.append(f"rho < 1 but ||M||_2 = {c.max_singular_value:.4g} >= 1: the error may grow "
+                     f"(up to x{c.transient_peak:.4g}) before it converges.")
+    if certificate.delay != certificate.relative_degree:
+        notes.append(f"The law assumes delay {certificate.delay} but the design model's relative degree is "
+                     f"{certificate.relative_degree}.")
+    return _section("certificate", "Certificate", paragraphs=[certificate.statement], notes=notes,
+                    tables=[{"caption": "Recomputed from the lifted design model",
+                             "columns": ["quantity", "value", "verdict"], "rows": rows}],
+                    figures=figs)
+
+
+#: Attributes of synthesis results copied into summary.json (when present).
+_SYNTHESIS_FIELDS = ("eta", "rate", "bound", "objective", "lower", "solver", "status", "solve_time", "iterations",
+                     "solves", "structure", "bandwidth", "noise_term", "noise_weight", "accuracy", "samples",
+                     "bound_form", "robust", "sigma_m", "noise_amplification", "taps", "offsets",
+                     "bound_fine_grid", "F")
+
+
+def _synthesis_summary(result) -> dict:
+    out = {"result": type(result).__name__}
+    for name in _SYNTHESIS_FIELDS:
+        value = getattr(result, name, None)
+        if value is not None and (np.ndim(value) == 0 or np.size(value) <= 400):
+            out[name] = value
+    worst = getattr(result, "sampled_worst_case", None)
+    if worst is not None:
+        out["sampled_worst_case"] = {k: getattr(worst, k) for k in ("spectral_radius", "max_singular_value", "samples")
+                                     if hasattr(worst, k)}
+    return out
+
+
+def _synthesis_section(result) -> dict:
+    summary = _synthesis_summary(result)
+    rows = [[name, _short(value) if np.ndim(value) == 0 else _short_matrix(value)]
+            for name, value in summary.items() if name not in ("result", "taps", "offsets")]
+    tradeoff = getattr(result, "tradeoff", None)
+    paragraphs = [f"The learning gains were synthesised by {summary['result']}"
+                  + (f" with {summary['solver']} (status {summary.get('status')}, "
+                     f"{summary.get('solve_time', float('nan')):.3g} s)" if "solver" in summary else "")
+                  + ". Its own bound is listed here; the certificate section recomputes the iteration "
+                    "on every plant in numpy."]
+    tables = [{"caption": "Synthesis result", "columns": ["quantity", "value"], "rows": rows}]
+    figures_ = []
+    if tradeoff:
+        from optilc.report import figures
+
+        points = np.asarray([[float(x) for x in point[:3]] for point in tradeoff])
+        tables.append({"caption": "Rate / noise trade-off (target dynamics F = lambda I)",
+                       "columns": ["lambda", "robust rate bound", "noise amplification"], "rows": points.tolist()})
+        figures_.append({"title": "Rate against noise amplification",
+                         "svg": figures.gain_sweep_figure(points[:, 0], {"robust rate bound": points[:, 1],
+                                                                          "noise amplification / 2": points[:, 2] / 2},
+                                                          xlabel="target eigenvalue lambda"),
+                         "caption": "Faster target dynamics (small lambda) amplify trial-to-trial noise more."})
+    return _section("synthesis", "Synthesis", paragraphs=paragraphs, tables=tables, figures=figures_)
+
+
+def _plant_set_section(certificate, figures) -> dict:
+    labels = [label if len(label) < 40 else label[:37] + "..." for label, _, _ in certificate.per_plant]
+    rho = np.array([row[1] for row in certificate.per_plant])
+    sigma = np.array([row[2] for row in certificate.per_plant])
+    rows = [[label, r, s_] for (label, r, s_) in certificate.per_plant]
+    return _section(
+        "plant-set", "Certificate over the plant set",
+        paragraphs=[f"The set: {certificate.set_description}. The law's iteration is recomputed on every covered "
+                    "plant; the certificate's spectral radius and singular value are the worst of these."],
+        tables=[{"caption": "Per plant (recomputed in numpy)", "columns": ["plant", "spectral radius",
+                                                                          "max singular value"], "rows": rows}],
+        figures=[{"title": "Per-plant rates", "svg": figures.rate_bars_figure(
+            labels, {"spectral radius": rho, "max singular value": sigma}),
+            "caption": "Bars below the dashed line converge; below it for the singular value, monotonically."}])
+
+
+def _noise_section(noise, figures) -> dict:
+    trials = noise.measured_rms_mean.size
+    predicted = np.full(trials, noise.predicted_rms)
+    return _section(
+        "noise", "Non-repetitive noise: prediction and Monte Carlo",
+        paragraphs=[f"{noise.runs} seeded runs with new measurement noise every trial. The measured error the law "
+                    f"sees settles at an RMS of {noise.measured_rms_mean[-1]:.4g} (mean over runs, last trial; 90 % "
+                    f"band {noise.measured_rms_low[-1]:.4g} to {noise.measured_rms_high[-1]:.4g}) against the "
+                    f"predicted stationary {noise.predicted_rms:.4g} (ILC-NOTES section 5, Sigma_u = (I - A H) "
+                    f"Sigma_u (I - A H)' + A W A', Sigma_e = H Sigma_u H' + W, with W the sensor noise as it "
+                    f"reaches the measured error). Learning amplifies the noise by {noise.amplification:.3g} "
+                    "(trace ratio); lower gains amplify less and converge slower."],
+        figures=[{"title": "Measured error RMS per trial", "svg": figures.error_norm_figure(
+            {"Monte Carlo mean": noise.measured_rms_mean, "95 % quantile": noise.measured_rms_high,
+             "5 % quantile": noise.measured_rms_low, "predicted stationary": predicted,
+             "without noise": noise.noise_free_rms}, ylabel="measured error RMS over the window"),
+            "caption": "The repetitive error is learned away; what remains is the noise floor the covariance predicts."}])
+
+
+def _drawn_summary(histories) -> dict:
+    norms = np.stack([h.error_norm for h in histories])
+    return {"plants": len(histories), "error_norm_min": norms.min(axis=0), "error_norm_median": np.median(norms, axis=0),
+            "error_norm_max": norms.max(axis=0), "final_error_norm": norms[:, -1]}
+
+
+def _drawn_section(histories, certificate, figures) -> dict:
+    data = _drawn_summary(histories)
+    trials = len(histories[0].trials) - 1
+    ratio = (data["error_norm_max"][-1] / data["error_norm_max"][0]) ** (1 / max(trials, 1))
+    return _section(
+        "drawn-plants", "Verification on plants drawn from the set",
+        paragraphs=[f"{data['plants']} plants drawn (seeded) from the uncertainty set, {trials} trials each. Final error "
+                    f"2-norm from {data['final_error_norm'].min():.4g} to {data['final_error_norm'].max():.4g}; the "
+                    f"worst plant's mean rate per trial {ratio:.4g} against the certified worst-case spectral radius "
+                    f"{certificate.spectral_radius:.4g}."],
+        figures=[{"title": "Spread of the error norm over the drawn plants", "svg": figures.error_norm_figure(
+            {"max over plants": data["error_norm_max"], "median": data["error_norm_median"],
+             "min over plants": data["error_norm_min"]}, rate=certificate.spectral_radius,
+            rate_label="worst-case spectral radius"),
+            "caption": "Per-trial error 2-norm: the band of all drawn plants."}])
+
+
+def _parameterised_section(design, certificate, run: Verification, generalisation, data: dict) -> dict:
+    law, history = design.law, run.history
+    part, verified = data["design"], data["verification"]
+    iteration = certificate.parameter_iteration
+    theta = part["theta"]
+    basis_rows = [[i, name, None if theta is None else float(theta[i])] for i, name in enumerate(law.names)]
+    iteration_rows = [
+        ["spectral radius of the parameter iteration M", part["parameter_spectral_radius"]],
+        ["||M||_2", part["parameter_max_singular_value"]],
+        ["rank of Psi / columns", f"{part['basis_rank']} / {part['basis_columns']}"],
+        ["condition number of Psi", _finite(part["basis_condition_number"])],
+        ["predicted limit error 2-norm (fixed point)", part["predicted_limit_error_norm"]],
+        ["best error 2-norm reachable in span(Psi)", part["best_reachable_error_norm"]],
+        ["simulated final error 2-norm", history.error_norm[-1]],
+    ]
+    final = verified["final_error"]
+    measure_rows = [["sum of squares  sum_t e(t)^2", final["sum_of_squares"]],
+                    ["mean square  (1/N) sum_t e(t)^2", final["mean_square"]],
+                    ["2-norm  sqrt(sum_t e(t)^2)", final["norm"]]]
+    tables = [
+        {"caption": "Basis regressors and the learned parameters (last trial)", "columns": ["#", "regressor", "theta"],
+         "rows": basis_rows},
+        {"caption": "Parameter iteration theta_(k+1) = M theta_k + c (unconstrained, design model)",
+         "columns": ["quantity", "value"], "rows": iteration_rows},
+        {"caption": f"Error measures of the last trial (trial {len(history.trials) - 1}; N = {design.t.size} samples)",
+         "columns": ["measure", "value"], "rows": measure_rows},
+    ]
+    paragraphs = [
+        f"The feed-forward is u_ff = Psi theta with {part['basis_columns']} regressors. Every trial the "
+        f"{law.target.name} target u_des = u_k + A e_k is fitted by "
+        + ("constrained least squares (OSQP, warm-started)" if law.bounds is not None else "least squares")
+        + (f" with ridge weight {law.regularisation:g}" if law.regularisation > 0 else "") + "."]
+    notes = []
+    if iteration.basis_rank < iteration.basis_columns:
+        notes.append(f"Psi is rank-deficient (rank {iteration.basis_rank} of {iteration.basis_columns} columns): "
+                     "theta is not unique; the fit takes the minimum-norm solution"
+                     + ("" if law.regularisation > 0 else " (set learning.regularisation to regularise)") + ".")
+    published = verified["published"]
+    if published is not None:
+        ratio = published["ratio_to_sum_of_squares"]
+        tables.append({"caption": f"Published result: {published['source']}", "columns": ["quantity", "value"],
+                       "rows": [["published final error", published["final_error"]],
+                                ["its measure", published["measure"]],
+                                ["ours: sum of squares", final["sum_of_squares"]],
+                                ["published / our sum of squares", ratio]]})
+        if design.spec.verify.published.note:
+            paragraphs.append(design.spec.verify.published.note)
+    if law.bounds is not None and verified["active_constraints"]:
+        rows = [[k, ", ".join(f"{g}: {c}" for g, c in active.items() if c) or "none"]
+                for k, active in enumerate(verified["active_constraints"])]
+        tables.append({"caption": "Active constraints of the fit that produced each trial's feed-forward",
+                       "columns": ["trial", "active bounds (count)"], "rows": rows})
+    if generalisation:
+        rows = [[g.label, g.error_norm, g.error_rms, g.error_max, g.baseline_error_norm] for g in generalisation]
+        tables.append({"caption": "Generalisation: the last theta applied to other tasks, without learning",
+                       "columns": ["task", "error 2-norm", "error RMS", "error max", "without feed-forward"],
+                       "rows": rows})
+    return _section("parameterised", "Parameterised feed-forward", paragraphs=paragraphs, tables=tables, notes=notes)
+
+
+def _gain_sweep(design, certificate):
+    """rho and ||.||_2 of I - eta H over a range of scalar eta (scalar P-type laws only)."""
+    from optilc.analysis.lifted_iteration import block_triangular_eigenvalues
+    from optilc.models.lifted import is_long
+    from optilc.simulation.problem import LearningProblem
+
+    if design.law.name != "p_type" or np.ndim(design.law.eta) != 0:
+        return None
+    lifted = LearningProblem(loop=design.loop, samples=design.t.size).lifted(certificate.delay)
+    if lifted.ny != lifted.nu or is_long(lifted):
+        return None
+    eta = float(design.law.eta)
+    deadbeat = certificate.deadbeat_gain if isinstance(certificate.deadbeat_gain, float) else 0.0
+    span = max(abs(eta) * 2.5, abs(deadbeat) * 2.2)
+    gains = np.linspace(0, span if eta > 0 else -span, 121)
+    identity = np.eye(lifted.H.shape[0])
+    rho, sigma = [], []
+    for gain in gains:
+        M = identity - gain * lifted.H
+        rho.append(np.max(np.abs(block_triangular_eigenvalues(M, lifted.ny))))
+        sigma.append(np.linalg.norm(M, 2))
+    marks = {"design eta": eta}
+    if deadbeat:
+        marks["deadbeat"] = deadbeat
+    return gains, {"spectral radius": np.array(rho), "max singular value": np.array(sigma)}, marks
+
+
+def _finite(value: float):
+    """A number for a table cell, or None (shown as a dash) when it was not computed."""
+    return value if np.isfinite(value) else None
+
+
+def _range_text(r) -> str:
+    if r is None:
+        return "n/a (non-square plant)"
+    if r.empty:
+        return "none: no scalar gain converges"
+    return f"({r.low:.4g}, {r.high:.4g})"
+
+
+def _short_matrix(value) -> str:
+    if value is None:
+        return "none (singular)"
+    array = np.asarray(value, dtype=float)
+    if array.size == 1:
+        return f"{array.item():.4g}"
+    return np.array2string(array, precision=4, suppress_small=True)
+
+
+def _input_curves(design, h, last: int) -> dict:
+    """The last trial's input signals for the inputs figure, by loop structure."""
+    record = h.trials[-1]
+    if design.loop.structure == "prefilter":
+        return {f"rho, set-point correction (trial {last})": record.u_ff,
+                f"plant input u = K (s - y) (trial {last})": record.u_fb}
+    curves = {f"u_ff (trial {last})": record.u_ff, f"u_fb (trial {last})": record.u_fb}
+    if design.loop.actuator is not None and record.u_applied is not None:
+        curves[f"applied by the actuator (trial {last})"] = record.u_applied
+    return curves
+
+
+def _prediction_label(law) -> str:
+    """What the predicted error norms come from: the lifted model, or the non-linear design model."""
+    return "design-model prediction (non-linear)" if getattr(law, "nonlinear", False) else "lifted-model prediction"
+
+
+def _verification_section(design, certificate, run: Verification, figures, index: int) -> dict:
+    h, a = run.history, run.assessment
+    trials = np.arange(len(h.trials))
+    rows = []
+    for k in trials:
+        rows.append([int(k), h.error_norm[k], a.predicted_error_norm[k], h.error_rms[k], h.error_max[k],
+                     h.feedback_norm[k], a.ratios[k - 1] if k > 0 else None])
+    rate = certificate.spectral_radius
+    last = len(h.trials) - 1
+    figs = [
+        {"title": "Error norm per trial", "svg": figures.error_norm_figure(
+            {"simulated": h.error_norm, _prediction_label(design.law): a.predicted_error_norm}, rate=rate,
+            rate_label="spectral radius"),
+         "caption": "2-norm of the trial error (log scale) beside the geometric decay at the spectral radius."},
+        {"title": "Reference and output", "svg": figures.tracking_figure(
+            h.t, h.reference, {"trial 0": h.trials[0].y, f"trial {last}": h.trials[-1].y}),
+         "caption": "Reference (dashed) and plant output in the first and the last trial."},
+        {"title": "Inputs of the last trial", "svg": figures.inputs_figure(h.t, _input_curves(design, h, last)),
+         "caption": ("Learned feed-forward and remaining feedback input." if design.loop.structure != "prefilter"
+                     else "Learned set-point correction rho and the plant input K makes of it.")
+         + (" With actuator limits, the input the actuator applied to the plant is drawn too."
+            if design.loop.actuator is not None and design.loop.structure != "prefilter" else "")},
+    ]
+    active = _active_constraints(h)
+    tables_extra = []
+    if active is not None and any(any(groups.values()) for groups in active):
+        notes_extra = ["Bounds were active: the lifted-model prediction is that of the unconstrained law, so the "
+                       "simulated error stalls above it where the bounds bind."]
+    else:
+        notes_extra = []
+    if active is not None:
+        tables_extra.append({"caption": "Active bounds of the update that produced each trial's feed-forward",
+                             "columns": ["trial", "active bounds (count)"],
+                             "rows": [[k, ", ".join(f"{g}: {c}" for g, c in groups.items() if c) or "none"]
+                                      for k, groups in enumerate(active)]})
+    feedback_text = ("no feedback controller" if design.loop.feedback is None else
+                     f"feedback input 2-norm {h.feedback_norm[0]:.4g} -> {h.feedback_norm[-1]:.4g} "
+                     f"(ratio {a.feedback_reduction:.3g})")
+    paragraphs = [
+        f"{last} learning trials on the {run.label}. Error 2-norm {h.error_norm[0]:.4g} in trial 0 and "
+        f"{h.error_norm[-1]:.4g} in trial {last}; {feedback_text}.",
+        f"Largest deviation of the simulated error norms from the {_prediction_label(design.law)}: "
+        f"{a.prediction_deviation:.3g} of the trial-0 norm; predicted limit error norm "
+        f"{a.limit_error_norm:.4g}.",
+    ]
+    notes = list(notes_extra)
+    eigenvalues = certificate.convergence.eigenvalues
+    distinct = np.unique(np.round(eigenvalues, 9)).size if eigenvalues.size else 0
+    final = a.ratios[-1] if last > 0 else float("nan")
+    if last > 0 and certificate.convergence.asymptotic and 0 < distinct < eigenvalues.size and final > 1.05 * rate:
+        notes.append(f"The last per-trial ratio is {final:.4g} against the spectral radius {rate:.4g}: with a "
+                     "block-triangular Toeplitz H each eigenvalue repeats once per sample (Jordan blocks), so the "
+                     "norm ratio approaches rho only slowly, like rho (1 + p/k); the first learnable sample "
+                     "contracts at rho from the first trial.")
+    if design.spec.verify.noise.output_std > 0:
+        notes.append("Measurement noise is new in every trial: the error does not go to zero but to a "
+                     "noise floor, so the prediction (noise-free) and the simulation part ways there.")
+    return _section(f"verification-{index}", f"Verification on the {run.label}", paragraphs=paragraphs,
+                    notes=notes, figures=figs,
+                    tables=[{"caption": "Per trial (trial 0: before learning)",
+                             "columns": ["trial", "error 2-norm", "predicted", "error RMS", "error max",
+                                         "feedback 2-norm", "ratio to previous"], "rows": rows}, *tables_extra])
