@@ -52,7 +52,7 @@ def _decimate(t: np.ndarray, *arrays: np.ndarray):
 def _panels(rows: int, *, height: float = 1.9):
     from matplotlib.figure import Figure
 
-    from optilc.report.figures import FIGSIZE
+    from optilc.report.figure_common import FIGSIZE
 
     fig = Figure(figsize=(FIGSIZE[0], 0.8 + height * rows), layout="constrained")
     axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
@@ -61,7 +61,7 @@ def _panels(rows: int, *, height: float = 1.9):
 
 def _per_joint_figure(t: np.ndarray, series: dict[str, np.ndarray], ylabel: str) -> str:
     """Signals (N, n) of several curves against time, one panel per joint (``ylabel`` has ``{i}``)."""
-    from optilc.report.figures import figure_to_svg
+    from optilc.report.figure_common import figure_to_svg
 
     n = next(iter(series.values())).shape[1]
     fig, axes = _panels(n)
@@ -91,7 +91,7 @@ def estimates_figure(series: dict[str, np.ndarray], truth: np.ndarray) -> str:
     """theta_hat at the end of each trial against the true values (dashed), one panel per kind."""
     from matplotlib.ticker import MaxNLocator
 
-    from optilc.report.figures import SERIES_MARKERS, figure_to_svg
+    from optilc.report.figure_common import SERIES_MARKERS, figure_to_svg
 
     fig, axes = _panels(3, height=1.7)
     n = truth.size // 3
@@ -160,7 +160,7 @@ def build(study, *, date: str | None = None) -> ReportModel:
     ReportModel
         HTML context (template ``compare.html.j2``) and summary.json object.
     """
-    from optilc.report.figures import error_norm_figure
+    from optilc.report.trial_figures import error_norm_figure
 
     design = study.design
     spec, plant, trajectory = design.spec, design.plant, design.trajectory
