@@ -17,7 +17,7 @@ import sys
 import types
 import warnings
 
-__all__ = ["MOVED_MODULES", "MOVED_NAMES", "install", "moved_name"]
+__all__ = ["MOVED_MODULES", "MOVED_NAMES", "REMOVED_NAMES", "install", "moved_name"]
 
 #: Old module -> the modules that now hold what it held, searched in order.
 MOVED_MODULES: dict[str, tuple[str, ...]] = {
@@ -41,8 +41,18 @@ MOVED_MODULES: dict[str, tuple[str, ...]] = {
     "optilc.monte_carlo": ("optilc.studies.monte_carlo",),
     "optilc.comparison": ("optilc.studies.comparison",),
     "optilc.plant_sets": ("optilc.design.plant_sets",),
-    "optilc.robot": ("optilc.simulation.robot", "optilc.design.robot", "optilc.studies.robot"),
+    "optilc.robot": ("optilc.design.robot", "optilc.studies.robot"),
     "optilc.synthesis.least_squares": ("optilc.laws.least_squares",),
+}
+
+#: Names that are gone, with what replaced them (the robot arm's own pipeline became the one loop).
+REMOVED_NAMES: dict[tuple[str, str], str] = {
+    **{("optilc.robot", name): "the arm is a plant of optilc.simulation.loop.TwoDofLoop and the robot laws run in "
+                               "the generic experiment: optilc.design.build(spec).run(law)"
+       for name in ("TrialSimulator", "RobotTrial", "TrialSummary", "SchemeResult", "run_scheme", "run_schemes",
+                    "RobotDesign", "verify")},
+    ("optilc.robot", "RobotStudy"): "optilc.studies.robot.robot_study (energies and the step-halving check)",
+    ("optilc.robot", "trial_energy"): "optilc.studies.robot.trial_energies (of a History)",
 }
 
 #: Names that left a package which still exists: (package, name) -> new module.
@@ -80,6 +90,9 @@ class _AliasModule(types.ModuleType):
             module = importlib.import_module(target)
             if hasattr(module, attribute):
                 return getattr(module, attribute)
+        replaced = REMOVED_NAMES.get((self.__name__, attribute))
+        if replaced is not None:
+            raise AttributeError(f"{self.__name__}.{attribute} was removed in optilc 0.2: {replaced}")
         raise AttributeError(f"module {self.__name__!r} has no attribute {attribute!r} (it moved to "
                              f"{' or '.join(self.__targets)})")
 

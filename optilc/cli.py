@@ -68,126 +68,128 @@ def _validate(args) -> int:
     from optilc import design, spec
 
     loaded = spec.load(args.spec)
-    if loaded.plant.kind == "planar_manipulator":
-        return _validate_robot(args, loaded)
     built = design.build(loaded)
-    names = [built.law.name]
-    for index, learning in enumerate(loaded.compare or ()):
-        law, _ = design.law_of(learning, spec=loaded, loop=built.loop, plant_set=built.plant_set, t=built.t,
-                               reference=built.reference, variables=dict(loaded.task.variables),
-                               disturbances=built.disturbances, path=f"compare[{index}]")
-        names.append(law.name)
-    _say(f"optilc: {args.spec} is a valid spec ({loaded.name}: {', '.join(names)} learning, "
-         f"{loaded.task.samples} samples, {loaded.verify.trials} trials)")
+    names = [built.law.name] + [law.name for law, _ in _compared_laws(built)]
+    plant = built.loop.plant
+    what = f"{plant.arm.n}-link arm, " if hasattr(plant, "arm") else ""
+    _say(f"optilc: {args.spec} is a valid spec ({loaded.name}: {what}{', '.join(names)} learning, "
+         f"{built.samples} samples, {loaded.verify.trials} trials)")
     return EXIT_OK
 
 
+def _compared_laws(built) -> list:
+    """(law, synthesis) of every ``compare`` entry, built on the design loop (errors at ``compare[i]``)."""
+    from optilc import design
+
+    spec = built.spec
+    return [design.law_of(learning, spec=spec, loop=built.loop, plant_set=built.plant_set, t=built.t,
+                          reference=built.reference, variables=dict(getattr(spec.task, "variables", {})),
+                          disturbances=built.disturbances, path=f"compare[{index}]")
+            for index, learning in enumerate(spec.compare or ())]
+
+
 def _design(args) -> int:
-    from optilc import analysis, design, report, simulation, spec, studies
+    """One path for every plant: build -> certify -> run -> assess -> studies -> report (DESIGN.md)."""
+    from optilc import analysis, design, report, spec, studies
 
     started = time.perf_counter()
     progress = (lambda message: None) if args.quiet else (lambda message: _say(f"optilc: {message}"))
     loaded = spec.load(args.spec)
     out_dir = Path(args.out) if args.out else Path("reports") / loaded.name
     report.check_output(out_dir, force=args.force)
-    if loaded.plant.kind == "planar_manipulator":
-        return _design_robot(loaded, out_dir, args, progress, started)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
         built = design.build(loaded)
     for warning in caught:
         progress(f"warning: {warning.message}")
-    problem = simulation.LearningProblem(loop=built.loop, samples=loaded.task.samples, reference=built.reference,
-                                  disturbances=built.disturbances)
+    problem = built.problem()
     if built.synthesis is not None:
         progress(f"synthesis: {_synthesis_line(built.synthesis)}")
     certificate = analysis.certify(built.law, problem, plant_set=built.plant_set)
-    progress(f"certificate: spectral radius {certificate.spectral_radius:.4g}, max singular value "
-             f"{certificate.max_singular_value:.4g}")
-    iteration = certificate.parameter_iteration
-    if iteration is not None and iteration.basis_rank < iteration.basis_columns:
-        progress(f"warning: the basis Psi is rank-deficient (rank {iteration.basis_rank} of "
-                 f"{iteration.basis_columns} columns); theta is not unique")
-    if not certificate.convergence.asymptotic:
-        progress("warning: the certificate does not prove convergence; the trials show what happens")
-    runs = []
+    _certificate_progress(certificate, progress)
+    runs, seconds = [], []
     loops = [("design model", None)] + ([("actual plant", built.actual_loop)] if built.actual_loop else [])
     for label, actual in loops:
-        history = simulation.run(built.loop, built.law, reference=built.reference, trials=built.trials,
-                          actual=actual, disturbances=built.disturbances,
-                          progress=not args.quiet and built.trials > 50)
+        run_started = time.perf_counter()
+        history = built.run(actual=actual, progress=not args.quiet and built.trials > 50)
+        seconds.append(time.perf_counter() - run_started)
         assessment = studies.assess(history, built.law, problem)
         runs.append(report.model.Verification(label=label, history=history, assessment=assessment))
         progress(f"{label}: error 2-norm {history.error_norm[0]:.4g} -> {history.error_norm[-1]:.4g} "
                  f"over {built.trials} trials")
-    studies = _generalisation(loaded, built, runs[0].history, progress)
+    generalised = _generalisation(loaded, built, runs[0].history, progress)
     drawn = _drawn_plants(built, progress)
-    noise = None
-    sources = loaded.verify.noise
-    if sources.runs > 0 and max(sources.output_std, sources.output_disturbance_std, sources.input_disturbance_std) > 0:
-        from optilc.studies.monte_carlo import monte_carlo_study
-
-        noise = monte_carlo_study(built, runs=sources.runs)
-        progress(f"noise: {noise.runs} Monte Carlo runs, last-trial measured RMS {noise.measured_rms_mean[-1]:.4g} "
-                 f"against the predicted stationary {noise.predicted_rms:.4g}")
+    noise = _noise_study(loaded, built, progress)
     delays = None
     if loaded.verify.delay_study is not None:
-        from optilc.studies.delay import delay_study_of_design
-
-        delays = delay_study_of_design(built)
+        delays = studies.delay_study_of_design(built)
         progress("delay study: " + "; ".join(
             f"d = {c.delay}: rho < 1 for eta in "
             + ("none" if c.eta_range_asymptotic.empty else f"({c.eta_range_asymptotic.low:.4g}, "
                f"{c.eta_range_asymptotic.high:.4g})") for c in delays.cases))
     identified = None
     if loaded.verify.identification is not None:
-        from optilc.studies.identification import identification_study
-
-        identified = identification_study(built)
+        identified = studies.identification_study(built)
         progress(f"identification: estimated delay {identified.estimate.delay} (true {identified.true_delay}), "
                  f"{identified.coverage:.0%} of the true Markov parameters inside their intervals")
     bounds = _gain_bounds(built, runs[0].history, progress)
     along = _trajectory_iterations(built, problem, runs[0].history, progress)
     schemes = None
     if loaded.compare:
-        from optilc.studies.comparison import compare_laws
-
-        schemes = compare_laws(built, primary_certificate=certificate, primary_history=runs[0].history,
-                               progress=progress)
-    model = report.build(built, certificate, runs, generalisation=studies, drawn=drawn, noise=noise,
+        schemes = studies.compare_laws(built, primary_certificate=certificate, primary_history=runs[0].history,
+                                       progress=progress)
+    robot = _robot_study(built, runs, schemes, trial_seconds=seconds[0] / (built.trials + 1), progress=progress)
+    model = report.build(built, certificate, runs, generalisation=generalised, drawn=drawn, noise=noise,
                          delay_study=delays, identification=identified, schemes=schemes, gain_bounds=bounds,
-                         trajectory_iterations=along)
+                         trajectory_iterations=along, robot=robot)
     written = report.write(model, out_dir, force=args.force)
     progress(f"wrote {', '.join(str(p) for p in written)} in {time.perf_counter() - started:.2f} s")
     return EXIT_OK
 
 
-def _validate_robot(args, loaded) -> int:
-    from optilc.design import robot
+def _certificate_progress(certificate, progress) -> None:
+    convergence = certificate.convergence
+    if convergence.domain == "energy":
+        progress(f"certificate: {convergence.method} argument (no lifted model)"
+                 if convergence.method != "none" else "certificate: none for this law")
+        return
+    progress(f"certificate: spectral radius {certificate.spectral_radius:.4g}, max singular value "
+             f"{certificate.max_singular_value:.4g}")
+    iteration = certificate.parameter_iteration
+    if iteration is not None and iteration.basis_rank < iteration.basis_columns:
+        progress(f"warning: the basis Psi is rank-deficient (rank {iteration.basis_rank} of "
+                 f"{iteration.basis_columns} columns); theta is not unique")
+    if not convergence.asymptotic:
+        progress("warning: the certificate does not prove convergence; the trials show what happens")
 
-    built = robot.build(loaded)
-    laws = ", ".join(law.name for law in built.laws)
-    _say(f"optilc: {args.spec} is a valid spec ({loaded.name}: {built.plant.n}-link arm, {laws} learning, "
-         f"{built.trajectory.samples} samples, {loaded.verify.trials} trials)")
-    return EXIT_OK
+
+def _noise_study(loaded, built, progress):
+    """The Monte Carlo batch of verify.noise (runs > 0 and a noise source), or None."""
+    sources = loaded.verify.noise
+    if sources.runs == 0 or max(sources.output_std, sources.output_disturbance_std, sources.input_disturbance_std) == 0:
+        return None
+    from optilc.studies.monte_carlo import monte_carlo_study
+
+    noise = monte_carlo_study(built, runs=sources.runs)
+    progress(f"noise: {noise.runs} Monte Carlo runs, last-trial measured RMS {noise.measured_rms_mean[-1]:.4g} "
+             f"against the predicted stationary {noise.predicted_rms:.4g}")
+    return noise
 
 
-def _design_robot(loaded, out_dir, args, progress, started) -> int:
-    """The robot pipeline (plant.kind: planar_manipulator): robot.build -> verify -> compare report."""
-    from optilc import report
-    from optilc.design import robot
-    from optilc.report import compare
-    from optilc.studies.robot import verify
+def _robot_study(built, runs, schemes, *, trial_seconds: float, progress):
+    """Trial energy of every robot law and the step-halving check of the primary law (None for other plants)."""
+    if not hasattr(built.loop.plant, "arm"):
+        return None
+    from optilc.studies.robot import robot_study
 
-    built = robot.build(loaded)
-    progress(f"{built.plant.n}-link arm, {built.trajectory.samples} samples, laws {', '.join(l.name for l in built.laws)}")
-    study = verify(built, progress=progress)
-    if not study.step_check.passed:
-        progress(f"warning: halving the integration step changes q by {study.step_check.max_change:.3g} rad "
-                 f"(> {study.step_check.tolerance:g}); raise task.substeps")
-    written = report.write(compare.build(study), out_dir, force=args.force)
-    progress(f"wrote {', '.join(str(p) for p in written)} in {time.perf_counter() - started:.2f} s")
-    return EXIT_OK
+    study = robot_study(built, runs[0].history, schemes, trial_seconds=trial_seconds)
+    check = study.step_check
+    progress(f"step halving: {check.substeps} -> {2 * check.substeps} RK4 sub-steps per sample changes q by "
+             f"at most {check.max_change:.3g} rad ({'within' if check.passed else 'ABOVE'} {check.tolerance:g} rad)")
+    if not check.passed:
+        progress(f"warning: halving the integration step changes q by {check.max_change:.3g} rad "
+                 f"(> {check.tolerance:g}); raise task.substeps")
+    return study
 
 
 def _synthesis_line(result) -> str:
@@ -202,8 +204,8 @@ def _synthesis_line(result) -> str:
 
 
 def _gain_bounds(built, history, progress):
-    """[SA] 5.4.2 gain bounds along the design-model trials of a non-linear loop (None for LTI loops)."""
-    if not built.loop.nonlinear:
+    """[SA] 5.4.2 gain bounds along the design-model trials of a non-linear loop (None for LTI loops and arms)."""
+    if not built.loop.nonlinear or getattr(built.law, "energy_certificate", False):
         return None
     from optilc.analysis.nonlinear_gains import gain_bounds
 
@@ -237,12 +239,9 @@ def _trajectory_iterations(built, problem, history, progress):
 
 def _drawn_plants(built, progress) -> tuple:
     """Histories of the trials on the plants drawn from the uncertainty set (seeded)."""
-    from optilc import simulation
-
     if built.plant_set is None or not built.plant_set.drawn:
         return ()
-    histories = tuple(simulation.run(built.loop, built.law, reference=built.reference, trials=built.trials,
-                              actual=loop, disturbances=built.disturbances) for loop in built.plant_set.drawn)
+    histories = tuple(built.run(actual=loop) for loop in built.plant_set.drawn)
     finals = [h.error_norm[-1] for h in histories]
     progress(f"{len(histories)} plants drawn from the set: final error 2-norm from {min(finals):.4g} to "
              f"{max(finals):.4g}")

@@ -1,6 +1,8 @@
-"""Robot learning laws and the robot experiment (optilc.laws.adaptive, optilc.simulation.robot).
+"""Robot learning laws in the generic loop (optilc.laws.adaptive, optilc.studies.robot).
 
-- The compiled CasADi trial equals a plain numpy/scipy re-simulation of the same sampled loop
+- The arm is a plant of the same TwoDofLoop as every other plant; the laws' compensation and
+  adaptation are in-trial dynamics compiled into its step. That compiled trial equals a plain
+  numpy/scipy re-simulation of the same sampled loop
   (Python loop over samples, controller in numpy, arm by solve_ivp DOP853 at rtol 1e-11).
 - The adaptation sign derived in optilc.laws.adaptive: W = z'Mz/2 + theta~'Gamma^-1 theta~/2
   does not increase within a trial (d = 0, u_l = 0), and does blow up with the opposite sign.
@@ -13,20 +15,22 @@
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from optilc import spec
-from optilc.design import robot as robot_design
+from optilc import design, spec, studies
 from optilc.errors import SpecError
 from optilc.laws.adaptive import Ailc, AilcBaseline, PdIlc
 from optilc.laws.q_filter import ZeroPhaseLowPass
-from optilc.models.manipulator import PlanarManipulator
+from optilc.models.manipulator import ManipulatorPlant, PlanarManipulator
+from optilc.models.pd_feedback import PdFeedback
 from optilc.models.trajectories import minimum_jerk
-from optilc.simulation import robot
-from optilc.studies import robot as robot_study
+from optilc.simulation.loop import TwoDofLoop
+from optilc.simulation.problem import LearningProblem
+from optilc.studies.robot import STEP_TOLERANCE
 
 REPO = Path(__file__).resolve().parents[1]
 ONE_LINK_FRICTION = dict(fbrk=2.0, fc=1.5, f=0.8, vst=0.1, vcoul=0.05)
@@ -42,6 +46,28 @@ def two_link():
     return PlanarManipulator(masses=[3.0, 1.5], lengths=[0.4, 0.3], rotor_inertia=[0.4, 0.1],
                              friction=[dict(fbrk=2.0, fc=1.5, f=1.0, vst=0.1, vcoul=0.05),
                                        dict(fbrk=1.0, fc=0.7, f=0.4, vst=0.1, vcoul=0.05)])
+
+
+def _loop(arm, traj, *, L, a, substeps):
+    """The arm in its PD loop, every trial starting on the motion."""
+    plant = ManipulatorPlant(arm=arm, dt=traj.dt, substeps=substeps, initial_state=np.r_[traj.q[0], traj.qd[0]])
+    return TwoDofLoop(plant=plant, feedback=PdFeedback(L=L, a=a, dt=traj.dt, channels=arm.n))
+
+
+class _Trial:
+    """One compiled trial of the loop with a law's in-trial dynamics: q, z and theta_hat per sample."""
+
+    def __init__(self, arm, traj, law, *, L, a, substeps):
+        self.loop, self.traj, self.law = _loop(arm, traj, L=L, a=a, substeps=substeps), traj, law
+        problem = LearningProblem(loop=self.loop, samples=traj.samples, reference=traj.q,
+                                  reference_rate=traj.qd, reference_acceleration=traj.qdd)
+        self.term = law.in_trial(problem)
+
+    def run(self, u_l, theta0, d=None):
+        record = self.loop.simulate(u_l, self.traj.q, input_disturbance=None if d is None else -d,
+                                    reference_rate=self.traj.qd, reference_acceleration=self.traj.qdd,
+                                    in_trial=self.term, in_trial_state=theta0 if self.law.adaptive else None)
+        return SimpleNamespace(q=record.y, z=record.in_trial["z"], theta=record.in_trial.get("theta"))
 
 
 def _python_trial(arm, traj, law, *, L, a, u_l, theta0, d):
@@ -88,16 +114,18 @@ def test_compiled_trial_equals_a_python_scipy_simulation(two_link, law, gravity)
     d = np.column_stack([0.3 * np.sin(3 * traj.t), 0.1 * np.ones(traj.samples)])
     theta0 = np.full(6, 0.5)
     L = np.diag([20.0, 8.0])
-    sim = robot.TrialSimulator(plant=two_link, trajectory=traj, law=law, L=L, a=10.0, substeps=4)
-    trial = sim.run(u_l, theta0, d)
+    trial = _Trial(two_link, traj, law, L=L, a=10.0, substeps=4).run(u_l, theta0, d)
     q_ref, theta_end = _python_trial(two_link, traj, law, L=L, a=10.0, u_l=u_l, theta0=theta0, d=d)
     # RK4 with 0.25 ms steps against DOP853 at 1e-11: agreement to ~1e-10 rad on this smooth
     # 0.4 s motion; a wrong sign or index in u_c or the adaptation shows at 1e-3 or more.
     np.testing.assert_allclose(trial.q, q_ref, atol=1e-8)
     # theta(T) of the record is the estimate at the last sample, the reference's one update later.
-    assert trial.theta.shape == (traj.samples, 6)
-    np.testing.assert_allclose(trial.theta[0], theta0)
-    assert np.all(np.isfinite(theta_end))
+    if law.adaptive:
+        assert trial.theta.shape == (traj.samples, 6)
+        np.testing.assert_allclose(trial.theta[0], theta0)
+        assert np.all(np.isfinite(theta_end))
+    else:
+        assert trial.theta is None
 
 
 def _lyapunov(arm, trial, gamma):
@@ -117,14 +145,14 @@ def test_adaptation_sign_makes_w_non_increasing(one_link):
     N = traj.samples
     law = Ailc(beta=0.5, gamma=[5.0, 20.0, 20.0])
     gamma = law.gamma_vector(3)
-    sim = robot.TrialSimulator(plant=one_link, trajectory=traj, law=law, L=np.array([[5.0]]), a=10.0, substeps=2)
+    sim = _Trial(one_link, traj, law, L=np.array([[5.0]]), a=10.0, substeps=2)
     W = _lyapunov(one_link, sim.run(np.zeros((N, 1)), np.zeros(3)), gamma)
     # Continuous time: W' = -z'Lz <= 0 (d = 0, u_l = 0). Sampled at 1 ms the per-sample increase
     # may be O(dt^2) positive; measured here < 1e-6 against W(0) ~ 0.2.
     assert np.max(np.diff(W)) < 1e-5 * W[0]
     assert W[-1] < 0.9 * W[0]
-    wrong = robot.TrialSimulator(plant=one_link, trajectory=traj, law=_WrongSign(beta=0.5, gamma=[5.0, 20.0, 20.0]),
-                                 L=np.array([[5.0]]), a=10.0, substeps=2)
+    wrong = _Trial(one_link, traj, _WrongSign(beta=0.5, gamma=[5.0, 20.0, 20.0]), L=np.array([[5.0]]), a=10.0,
+                   substeps=2)
     W_wrong = _lyapunov(one_link, wrong.run(np.zeros((N, 1)), np.zeros(3)), gamma)
     assert W_wrong[-1] > 10 * W[0]
 
@@ -135,7 +163,7 @@ def test_estimates_approach_the_true_friction_on_an_exciting_motion(one_link):
     traj = minimum_jerk([[0.0], [0.3], [-0.2], [1.0], [-0.1], [0.15], [-1.0], [0.0]],
                         [1.0, 1.5, 2.0, 1.5, 2.0, 2.0, 1.5], 0.2, dt=0.001)
     law = Ailc(beta=0.5, gamma=[200.0, 20.0, 20.0])
-    sim = robot.TrialSimulator(plant=one_link, trajectory=traj, law=law, L=np.array([[5.0]]), a=10.0, substeps=1)
+    sim = _Trial(one_link, traj, law, L=np.array([[5.0]]), a=10.0, substeps=1)
     theta, errors = law.initial_theta(3), []
     for _ in range(5):
         trial = sim.run(np.zeros((traj.samples, 1)), theta)
@@ -175,7 +203,14 @@ def test_bad_law_parameters(make, pattern):
 def test_feedback_gain_must_be_positive_definite(one_link):
     traj = minimum_jerk([[0.0], [1.0]], [0.5], 0.0, dt=0.001)
     with pytest.raises(SpecError, match=r"feedback\.L: expected a symmetric positive definite gain"):
-        robot.run_scheme(one_link, traj, PdIlc(beta=1.0), L=-1.0, a=10.0, trials=0)
+        _loop(one_link, traj, L=-1.0, a=10.0, substeps=1)
+    with pytest.raises(SpecError, match=r"feedback\.a: expected a > 0"):
+        _loop(one_link, traj, L=1.0, a=0.0, substeps=1)
+
+
+def test_robot_law_needs_an_arm_under_pd_feedback(example_loop):
+    with pytest.raises(SpecError, match=r"learning\.law: ailc learning needs a planar manipulator"):
+        Ailc(beta=0.5).init(LearningProblem(loop=example_loop, samples=60))
 
 
 def test_light_arm_needs_sub_steps():
@@ -188,42 +223,52 @@ def test_light_arm_needs_sub_steps():
     light = PlanarManipulator(masses=[1.0, 0.5, 0.2], lengths=[0.3, 0.25, 0.15], friction=[friction] * 3)
     traj = minimum_jerk([[0, 0, 0], [0.5, -1.0, 0.5], [0, 0, 0]], [1, 1], 0.25, dt=0.001)
     law = Ailc(beta=0.5, gamma=1.0)
-    coarse = robot.step_halving(light, traj, law, L=[3, 1.5, 0.5], a=10.0, substeps=2)
-    fine = robot.step_halving(light, traj, law, L=[3, 1.5, 0.5], a=10.0, substeps=40)
-    assert not coarse.passed and coarse.max_change > 1e-3
-    assert fine.passed and fine.max_change < robot.STEP_TOLERANCE
+    zeros = np.zeros((traj.samples, 3))
+
+    def change(substeps):
+        q = [_Trial(light, traj, law, L=[3, 1.5, 0.5], a=10.0, substeps=k).run(zeros, np.zeros(9)).q
+             for k in (substeps, 2 * substeps)]
+        return np.max(np.abs(q[0] - q[1]))
+
+    assert change(2) > 1e-3
+    assert change(40) < STEP_TOLERANCE
 
 
 @pytest.fixture(scope="module")
-def three_link_study():
-    loaded = spec.load(REPO / "designs" / "robot_ailc_3dof.yaml")
-    return robot_study.verify(robot_design.build(loaded))
+def three_link():
+    """The shipped 3-link design: every law's trials on the design arm, and the robot study."""
+    built = design.build(spec.load(REPO / "designs" / "robot_ailc_3dof.yaml"))
+    history = built.run()
+    schemes = studies.compare_laws(built, primary_certificate=None, primary_history=history)
+    return built, schemes, studies.robot_study(built, history, schemes, trial_seconds=0.0)
 
 
 @pytest.mark.slow
-def test_three_link_design_adaptive_ilc_beats_both(three_link_study):
-    finals = {r.law.name: r.trials[-1].error_norm for r in three_link_study.results}
+def test_three_link_design_adaptive_ilc_beats_both(three_link):
+    _, schemes, _ = three_link
+    finals = {scheme.name: scheme.history.error_norm[-1] for scheme in schemes}
     assert set(finals) == {"ailc", "ailc_baseline", "pd_ilc"}
     # "Clearly smaller": at least a factor 2 below each (measured ~4x and ~5.5x, 5 trials).
     assert finals["ailc"] < 0.5 * finals["ailc_baseline"]
     assert finals["ailc"] < 0.5 * finals["pd_ilc"]
-    assert len(three_link_study.results[0].trials) == 6
+    assert len(schemes[0].history.trials) == 6
 
 
 @pytest.mark.slow
-def test_three_link_design_trial_energy_does_not_increase(three_link_study):
-    ailc = three_link_study.results[0]
-    assert ailc.law.name == "ailc"
-    energy = ailc.series("energy")
+def test_three_link_design_trial_energy_does_not_increase(three_link):
+    built, _, study = three_link
+    assert built.law.name == "ailc"
+    energy, dissipation = study.energies["ailc"].energy, study.energies["ailc"].dissipation
     assert np.all(np.diff(energy) <= 0), energy
     # V^{j+1} - V^j <= -(1 - beta/2) int z'Lz dt (continuous time); sampled at 1 ms the bound
     # holds to within 10 % of the dissipation term on this design.
-    bound = -(1 - ailc.law.beta / 2) * ailc.series("dissipation")[:-1]
+    bound = -(1 - built.law.beta / 2) * dissipation[:-1]
     assert np.all(np.diff(energy) <= 0.9 * bound), (np.diff(energy), bound)
+    assert study.energies["ailc"].non_increasing
 
 
 @pytest.mark.slow
-def test_three_link_design_integration_is_converged(three_link_study):
-    check = three_link_study.step_check
+def test_three_link_design_integration_is_converged(three_link):
+    check = three_link[2].step_check
     assert check.substeps == 1 and check.passed
-    assert check.max_change < robot.STEP_TOLERANCE
+    assert check.max_change < STEP_TOLERANCE

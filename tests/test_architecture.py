@@ -106,7 +106,8 @@ def test_every_law_is_in_laws_all():
     ("optilc.plants.linear", "from_transfer_function", "optilc.models.linear"),
     ("optilc.plants.manipulator", "PlanarManipulator", "optilc.models.manipulator"),
     ("optilc.monte_carlo", "monte_carlo_study", "optilc.studies.monte_carlo"),
-    ("optilc.robot", "run_scheme", "optilc.simulation.robot"),
+    ("optilc.robot", "law_from_spec", "optilc.design.robot"),
+    ("optilc.robot", "step_halving", "optilc.studies.robot"),
     ("optilc.synthesis.least_squares", "ConstrainedLeastSquares", "optilc.laws.least_squares"),
 ])
 def test_old_import_paths_work_with_a_deprecation_warning(old, name, new):
@@ -131,6 +132,15 @@ def test_new_paths_import_without_deprecation_warnings():
             "optilc.report, optilc.studies, optilc.design, optilc.synthesis, optilc.plants")
     result = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
+
+
+def test_removed_robot_pipeline_names_say_what_replaced_them():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        sys.modules.pop("optilc.robot", None)
+        old = importlib.import_module("optilc.robot")
+    with pytest.raises(AttributeError, match=r"optilc\.robot\.run_scheme was removed .* design\.build\(spec\)\.run"):
+        old.run_scheme  # noqa: B018
 
 
 def test_deprecated_alias_of_a_missing_name_is_an_attribute_error():

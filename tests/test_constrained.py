@@ -330,7 +330,7 @@ def test_wrong_signal_shape_is_a_dimension_error(problem):
 
 
 def test_condensed_window_above_the_dense_limit_is_refused(example_loop):
-    from optilc.analysis.lifted_iteration import DENSE_LIMIT
+    from optilc.models.lifted import DENSE_LIMIT
 
     long = LearningProblem(loop=example_loop, samples=DENSE_LIMIT + 2)
     with pytest.raises(SpecError, match=r"task\.samples: the condensed QP .* dense lifted matrices, "

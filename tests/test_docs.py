@@ -92,10 +92,6 @@ def _spec_text(block: dict) -> str:
 
 def _check(text: str, directory: Path):
     loaded = spec.loads(text, source_path=str(directory / "spec.yaml"))
-    if loaded.plant.kind == "planar_manipulator":  # robot specs have their own pipeline
-        from optilc.design import robot as robot_design
-
-        return robot_design.build(loaded)
     return design.build(loaded)
 
 
@@ -122,8 +118,8 @@ def test_yaml_block(block, spec_dir):
             f"docs/spec.md line {block['line']}: {str(raised.value)!r} does not match {markers['error']!r}")
     else:
         built = _check(text, spec_dir)
-        if hasattr(built, "trajectory"):
-            assert built.trajectory.q.shape == (built.trajectory.samples, built.plant.n)
+        if built.trajectory is not None:
+            assert built.trajectory.q.shape == (built.trajectory.samples, built.loop.plant.arm.n)
         else:
             assert built.reference.shape[0] == built.spec.task.samples
 

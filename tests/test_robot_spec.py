@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 import yaml
 
-from optilc import cli, spec
-from optilc.design import robot as robot_design
+from optilc import cli, design, spec
 from optilc.errors import SpecError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -44,14 +43,50 @@ def _robot(**changes) -> dict:
 def test_robot_designs_load_and_build():
     for path, n, laws in ((THREE_DOF, 3, ("ailc", "ailc_baseline", "pd_ilc")),
                           (ONE_DOF, 1, ("pd_ilc", "ailc", "ailc_baseline"))):
-        built = robot_design.build(spec.load(path))
-        assert built.plant.n == n
-        assert tuple(law.name for law in built.laws) == laws
-    built = robot_design.build(spec.load(THREE_DOF))
-    assert built.trajectory.samples == 16001 and built.trials == 5
-    np.testing.assert_allclose(built.disturbance[1000], [0.3 * np.sin(0.8), 0.2 * np.sin(1.2), 0.1 * np.sin(2.0)])
-    np.testing.assert_allclose(built.L, np.diag([30.0, 15.0, 4.0]))
-    np.testing.assert_allclose(built.plant.theta[:3], [np.sqrt(2 * np.e) * 1.0, 3.0, 2.0])
+        loaded = spec.load(path)
+        built = design.build(loaded)
+        assert built.loop.plant.arm.n == n
+        assert (built.law.name, *(item.law for item in loaded.compare)) == laws
+    built = design.build(spec.load(THREE_DOF))
+    assert built.trajectory.samples == 16001 and built.trials == 5 and built.reference.shape == (16001, 3)
+    # The spec's torque d of M q'' + ... + d = u is the loop's input disturbance -d.
+    np.testing.assert_allclose(built.disturbances.input[1000],
+                               [-0.3 * np.sin(0.8), -0.2 * np.sin(1.2), -0.1 * np.sin(2.0)])
+    np.testing.assert_allclose(built.loop.feedback.L, np.diag([30.0, 15.0, 4.0]))
+    np.testing.assert_allclose(built.loop.plant.arm.theta[:3], [np.sqrt(2 * np.e) * 1.0, 3.0, 2.0])
+    np.testing.assert_allclose(built.loop.plant.x0, np.r_[built.reference[0], built.reference_rate[0]])
+    assert built.actual_loop is None and built.plant_set is None
+
+
+def test_robot_spec_takes_an_actual_arm_and_a_set_of_arms():
+    heavier = {"kind": "planar_manipulator", "masses": [2.4], "lengths": [0.5], "rotor_inertia": [0.2],
+               "friction": [{"fbrk": 2.0, "fc": 1.5, "f": 0.8, "vst": 0.1, "vcoul": 0.05}]}
+    lighter = {**heavier, "masses": [1.6]}
+    built = design.build(_load(_robot(**{"verify.actual": heavier, "uncertainty": {
+        "kind": "vertices", "plants": [heavier, lighter], "samples": 3, "seed": 2}})))
+    assert built.actual_loop.plant.arm.masses == (2.4,)
+    assert built.actual_loop.plant.substeps == built.loop.plant.substeps
+    drawn = [loop.plant.arm.masses[0] for loop in built.plant_set.drawn]
+    assert drawn[:2] == [2.4, 1.6] and len(drawn) == 5
+    assert all(1.6 <= mass <= 2.4 for mass in drawn[2:])  # convex combinations of the two arms
+    assert built.plant_set.covered == () and not built.plant_set.proof
+
+
+@pytest.mark.parametrize("changes, pattern", [
+    ({"verify.actual": {"kind": "transfer_function", "num": [1], "den": [1, 1], "dt": 0.001}},
+     r"^verify\.actual\.kind: expected an arm \(kind planar_manipulator\)"),
+    ({"verify.actual": {"kind": "planar_manipulator", "masses": [1.0, 1.0], "lengths": [0.5, 0.5]}},
+     r"^verify\.actual\.masses: expected 1 entries, one per link of the design arm"),
+    ({"verify.actual": {"kind": "planar_manipulator", "masses": [1.0], "lengths": [0.5], "disturbance": "1"}},
+     r"^verify\.actual\.disturbance: the torque disturbance belongs to the task"),
+    ({"uncertainty": {"kind": "multiplicative", "sigma_m": 0.1}},
+     r"^uncertainty\.kind: the plant set of a planar_manipulator design is a list of arms"),
+    ({"verify.noise": {"output_std": 0.001, "runs": 5}}, r"^verify\.noise\.runs: this study predicts with a linear"),
+    ({"verify.delay_study": {"delays": [1, 2]}}, r"^verify\.delay_study: this study predicts"),
+])
+def test_robot_spec_refuses_what_needs_a_linear_law(changes, pattern):
+    with pytest.raises(SpecError, match=pattern):
+        design.build(_load(_robot(**changes)))
 
 
 @pytest.mark.parametrize("changes, pattern", [
@@ -84,7 +119,7 @@ def test_robot_designs_load_and_build():
 ])
 def test_bad_robot_spec_names_the_key(changes, pattern):
     with pytest.raises(SpecError, match=pattern):
-        robot_design.build(_load(_robot(**changes)))
+        design.build(_load(_robot(**changes)))
 
 
 def test_lti_spec_with_a_robot_law_or_section_is_an_error():
@@ -123,7 +158,14 @@ def test_summary_json_has_the_design_keys_and_schemes(one_dof_report):
     assert {"optilc_version", "spec_name", "spec_sha256", "design", "verification", "schemes"} <= set(summary)
     assert summary["spec_name"] == "stribeck-1dof-pdilc"
     assert set(summary["schemes"]) == {"pd_ilc", "ailc", "ailc_baseline"}
-    assert summary["design"] == summary["schemes"]["pd_ilc"]["design"]
+    # One summary for all plants: the primary law at the top level and in schemes, as for LTI designs.
+    primary = summary["schemes"]["pd_ilc"]
+    assert summary["design"]["law"] == primary["design"]["law"] == "pd_ilc"
+    assert summary["design"]["beta"] == primary["design"]["beta"]
+    assert summary["verification"]["error_norm"] == primary["verification"]["error_norm"]
+    assert summary["design"]["certificate"]["kind"] == primary["design"]["certificate"]["kind"] == "none"
+    assert summary["schemes"]["ailc"]["design"]["certificate"]["kind"] == "lyapunov"
+    assert summary["schemes"]["ailc"]["design"]["certificate"]["energy_non_increasing"] is True
     for name, scheme in summary["schemes"].items():
         assert scheme["design"]["law"] == name
         certificate = scheme["design"]["certificate"]
@@ -144,9 +186,10 @@ def test_summary_json_has_the_design_keys_and_schemes(one_dof_report):
 
 def test_report_shows_the_comparison(one_dof_report):
     html = (one_dof_report / "report.html").read_text(encoding="utf-8")
-    for text in ("Schemes compared", "Error norms per trial", "Final-trial joint errors", "Torque components",
-                 "Friction parameter estimates", "Trial energy V^j", "Arm parameters", "Step-halving check",
-                 "rotor inertia (kg m^2)"):
+    for text in ("Comparison of learning laws", "Error 2-norm per trial, every law", "Final-trial joint errors",
+                 "Torque components", "Friction parameter estimates", "Trial energy V^j", "Arm parameters",
+                 "Step-halving check", "rotor inertia (kg m^2)", "Verification on the design model",
+                 "composite energy"):
         assert text in html, text
     assert html.count("<svg") >= 6
     assert "<script" not in html

@@ -53,11 +53,8 @@ def write(model: ReportModel, out_dir: str | Path, *, force: bool = False) -> li
 
     out_dir = Path(out_dir)
     check_output(out_dir, force=force)
-    # Only a non-default template (compare.html.j2) is passed on: render_html(context) stays the call.
-    template = getattr(model, "template", "report.html.j2")
     contents = {
-        "report.html": (render_html(model.context) if template == "report.html.j2"
-                        else render_html(model.context, template=template)),
+        "report.html": render_html(model.context),
         "summary.json": json.dumps(model.summary, indent=2, allow_nan=False) + "\n",
     }
     out_dir.mkdir(parents=True, exist_ok=True)

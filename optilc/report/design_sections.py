@@ -30,6 +30,21 @@ def _signal_text(value) -> str:
     return text if text is not None else f"CSV {value.csv} (column {value.column})"
 
 
+def _task_rows(design) -> list:
+    """Reference and disturbances: signals of t, or a robot's motion and torque disturbance."""
+    spec = design.spec
+    if design.trajectory is not None:
+        motion = design.trajectory
+        return [["reference", f"minimum-jerk motion through {motion.waypoints.shape[0]} waypoints "
+                              f"({motion.duration:g} s), every trial starting on it"],
+                ["output disturbance", "none"],
+                ["input disturbance", "torque d(t) of M q'' + C q' + G + F + d = u: "
+                                      + _signal_text(spec.plant.disturbance)]]
+    return [["reference", _signal_text(spec.task.reference)],
+            ["output disturbance", _signal_text(spec.task.disturbance.output)],
+            ["input disturbance", _signal_text(spec.task.disturbance.input)]]
+
+
 def _design_section(design) -> dict:
     spec, loop = design.spec, design.loop
     feedback = loop.feedback.description if loop.feedback is not None else "none (open loop)"
@@ -42,9 +57,7 @@ def _design_section(design) -> dict:
          else loop.actuator.description],
         ["sample time", f"{loop.dt:g} s"],
         ["trial length", f"{design.t.size} samples ({design.t[-1]:g} s)"],
-        ["reference", _signal_text(spec.task.reference)],
-        ["output disturbance", _signal_text(spec.task.disturbance.output)],
-        ["input disturbance", _signal_text(spec.task.disturbance.input)],
+        *_task_rows(design),
         ["measurement noise", f"std {spec.verify.noise.output_std:g}, seed {spec.verify.noise.seed}"],
         ["learning law", design.law.name],
         ["law parameters", parameters],
@@ -52,7 +65,7 @@ def _design_section(design) -> dict:
         ["actual plant", design.actual_loop.plant.description if design.actual_loop else "none (design model only)"],
     ]
     paragraphs = [spec.description] if spec.description else []
-    if loop.nonlinear_plant:
+    if loop.nonlinear_plant and hasattr(loop.plant, "rhs"):
         paragraphs.append(_ode_plant_text(loop.plant))
     return _section("design", "Design", paragraphs=paragraphs,
                     tables=[{"caption": "What was designed", "columns": ["item", "value"], "rows": rows}])
@@ -72,6 +85,8 @@ def _ode_plant_text(plant) -> str:
 
 
 def _structure_text(loop) -> str:
+    if loop.uses_error_rate:
+        return "feedforward: u = u_l + u_c + L z, z = e' + a e (u_l learned between trials, u_c within)"
     if loop.structure == "prefilter":
         return "prefilter (Fig. 5.2a): s = Q r + rho, u = K (s - y); the law learns rho"
     return (f"{loop.structure}: u = u_ff + K (r - y)" if loop.feedback is not None
@@ -134,8 +149,25 @@ def _short(value) -> str:
     return str(value)
 
 
+def _energy_certificate_section(design, certificate) -> dict:
+    """A robot law's certificate: its argument and assumptions; nothing lifted is computed."""
+    law = design.law
+    rows = [["argument", law.argument or "none for this law", None],
+            *[["assumption", text, None] for text in law.assumptions],
+            ["spectral radius, singular values, Markov blocks", "not computed", "no lifted model of the arm under "
+                                                                               "PD feedback"],
+            ["plants covered", certificate.plants, "the design arm only" if certificate.robust is None
+             else "the set's arms are verified by trials, not covered"]]
+    return _section("certificate", "Certificate", paragraphs=[certificate.statement],
+                    notes=["Whether V^j decreased in the simulated trials is in the section Trial energy V^j."],
+                    tables=[{"caption": "The convergence argument of the law", "columns": ["item", "value", "note"],
+                             "rows": rows}])
+
+
 def _certificate_section(design, certificate, figures) -> dict:
     c = certificate.convergence
+    if c.domain == "energy":
+        return _energy_certificate_section(design, certificate)
     rows = [
         ["spectral radius rho(M)", c.spectral_radius, "asymptotic convergence" if c.asymptotic else "NOT convergent"],
         ["max singular value ||M||_2", c.max_singular_value, "monotone" if c.monotone else "not proven monotone"],
@@ -262,15 +294,17 @@ def _drawn_section(histories, certificate, figures) -> dict:
     data = _drawn_summary(histories)
     trials = len(histories[0].trials) - 1
     ratio = (data["error_norm_max"][-1] / data["error_norm_max"][0]) ** (1 / max(trials, 1))
+    rho = certificate.spectral_radius
+    against = (f" against the certified worst-case spectral radius {rho:.4g}" if np.isfinite(rho) else
+               " (no lifted certificate covers these plants: they are verified by the trials only)")
     return _section(
         "drawn-plants", "Verification on plants drawn from the set",
         paragraphs=[f"{data['plants']} plants drawn (seeded) from the uncertainty set, {trials} trials each. Final error "
                     f"2-norm from {data['final_error_norm'].min():.4g} to {data['final_error_norm'].max():.4g}; the "
-                    f"worst plant's mean rate per trial {ratio:.4g} against the certified worst-case spectral radius "
-                    f"{certificate.spectral_radius:.4g}."],
+                    f"worst plant's mean rate per trial {ratio:.4g}{against}."],
         figures=[{"title": "Spread of the error norm over the drawn plants", "svg": figures.error_norm_figure(
             {"max over plants": data["error_norm_max"], "median": data["error_norm_median"],
-             "min over plants": data["error_norm_min"]}, rate=certificate.spectral_radius,
+             "min over plants": data["error_norm_min"]}, rate=rho if np.isfinite(rho) else None,
             rate_label="worst-case spectral radius"),
             "caption": "Per-trial error 2-norm: the band of all drawn plants."}])
 
@@ -408,7 +442,8 @@ def _verification_section(design, certificate, run: Verification, figures, index
     for k in trials:
         rows.append([int(k), h.error_norm[k], a.predicted_error_norm[k], h.error_rms[k], h.error_max[k],
                      h.feedback_norm[k], a.ratios[k - 1] if k > 0 else None])
-    rate = certificate.spectral_radius
+    # (rate is None for certificates without a lifted model: no geometric-decay line is drawn.)
+    rate = certificate.spectral_radius if np.isfinite(certificate.spectral_radius) else None
     last = len(h.trials) - 1
     figs = [
         {"title": "Error norm per trial", "svg": figures.error_norm_figure(

@@ -158,8 +158,7 @@ def render_html(context: dict[str, Any], *, template: str = TEMPLATE) -> str:
     context : dict
         Report content, see the module docstring for the keys.
     template : str
-        Template file in ``optilc/report/templates`` (``compare.html.j2`` adds an ``overview``
-        table, ``{"caption", "columns", "rows"}``, above the sections).
+        Template file in ``optilc/report/templates``.
 
     Returns
     -------

@@ -44,8 +44,6 @@ class ReportModel:
 
     context: dict
     summary: dict
-    #: Template of the page (``compare.html.j2`` for robot comparisons).
-    template: str = "report.html.j2"
 
 
 def library_versions() -> dict[str, str]:
@@ -70,7 +68,8 @@ class Verification:
 
 def build(design, certificate, runs: list[Verification], *, date: str | None = None,
           generalisation: tuple = (), drawn: tuple = (), noise=None, delay_study=None,
-          identification=None, schemes=None, gain_bounds=None, trajectory_iterations=None) -> ReportModel:
+          identification=None, schemes=None, gain_bounds=None, trajectory_iterations=None,
+          robot=None) -> ReportModel:
     """Assemble the report of one design.
 
     Parameters
@@ -98,6 +97,10 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
     gain_bounds : GainBounds or None
         Instantaneous-gain bounds along the design-model trials of a non-linear loop
         (:func:`optilc.nonlinear.gain_bounds`).
+    robot : RobotStudy or None
+        A robot design's trial energies and step-halving check (:mod:`optilc.studies.robot`): adds
+        the robot sections and, in summary.json, the energy and joint-error series of every law
+        and the keys ``arm``, ``task`` and ``integration``.
     trajectory_iterations : TrajectoryIterations or None
         The linear law's iteration linearised along those trials
         (:func:`optilc.nonlinear.trajectory_iterations`).
@@ -171,11 +174,20 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         summary["verification"].update(plain(parameterised["verification"]))
         sections.insert(2, _parameterised_section(design, certificate, runs[0], generalisation, parameterised))
     nominal = runs[0].history
-    verdict = ("converges" if certificate.convergence.asymptotic else "does not converge")
-    summary_line = (f"{certificate.law} learning {verdict} on the design model "
-                    f"(spectral radius {certificate.spectral_radius:.4g}, max singular value "
-                    f"{certificate.max_singular_value:.4g}); over {len(nominal.trials) - 1} simulated trials "
-                    f"the error 2-norm went from {nominal.error_norm[0]:.4g} to {nominal.error_norm[-1]:.4g}.")
+    if robot is not None:
+        _add_robot(summary, sections, design, runs[0].history, schemes, robot, figures)
+        energy = robot.energies[design.law.name]
+        argument = ("composite-energy argument" if design.law.argument else "no convergence certificate")
+        summary_line = (f"{certificate.law} learning on the {design.loop.plant.arm.n}-link arm ({argument}; "
+                        f"V^j {'non-increasing' if energy.non_increasing else 'NOT non-increasing'} over the trials): "
+                        f"over {len(nominal.trials) - 1} simulated trials the joint error 2-norm went from "
+                        f"{nominal.error_norm[0]:.4g} to {nominal.error_norm[-1]:.4g} rad.")
+    else:
+        verdict = ("converges" if certificate.convergence.asymptotic else "does not converge")
+        summary_line = (f"{certificate.law} learning {verdict} on the design model "
+                        f"(spectral radius {certificate.spectral_radius:.4g}, max singular value "
+                        f"{certificate.max_singular_value:.4g}); over {len(nominal.trials) - 1} simulated trials "
+                        f"the error 2-norm went from {nominal.error_norm[0]:.4g} to {nominal.error_norm[-1]:.4g}.")
     context = {
         "title": f"optilc design report: {spec.name}",
         "header": {"optilc_version": __version__, "date": date, "spec_name": spec.name,
@@ -184,6 +196,24 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         "sections": sections,
     }
     return ReportModel(context=context, summary=summary)
+
+
+def _add_robot(summary: dict, sections: list, design, history, schemes, robot, figures) -> None:
+    """The robot sections, and their data in summary.json (per law: top level and ``schemes``)."""
+    from optilc.report.robot_section import robot_sections, robot_summary
+
+    extra = plain(robot_summary(design, history, schemes, robot))
+    laws = extra.pop("laws")
+    entries = [(design.law.name, summary)] + [(name, scheme) for name, scheme in summary.get("schemes", {}).items()
+                                              if name != design.law.name]
+    if "schemes" in summary and design.law.name in summary["schemes"]:
+        entries.append((design.law.name, summary["schemes"][design.law.name]))
+    for name, target in entries:
+        target["design"]["certificate"].update(laws[name]["certificate"])
+        target["design"]["feedback"] = laws[name]["feedback"]
+        target["verification"].update(laws[name]["verification"])
+    summary.update(extra)
+    sections.extend(robot_sections(design, history, schemes, robot, figures))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -6,18 +6,6 @@ from optilc.simulation.disturbances import coloured_noise
 from optilc.simulation.experiment import Disturbances, History, run
 from optilc.simulation.loop import TrialRecord, TwoDofLoop
 from optilc.simulation.problem import LearningProblem
-from optilc.simulation.robot import (
-    RobotTrial,
-    SchemeResult,
-    StepCheck,
-    TrialSimulator,
-    TrialSummary,
-    ideal_learning_input,
-    run_scheme,
-    run_schemes,
-    step_halving,
-    trial_energy,
-)
 from optilc.simulation.trial_map import TrialMap, newton_sweep_function, structural_delay
 
 __all__ = [

@@ -133,6 +133,13 @@ def _check_robot(spec: DesignSpec) -> bool:
         if spec.feedback is not None and spec.feedback.kind == "pd":
             raise SpecError(f"the robot PD feedback (kind pd) needs plant.kind: planar_manipulator, got "
                             f"{spec.plant.kind!r}", path="feedback.kind")
+        arms = [("verify.actual", spec.verify.actual)] if spec.verify.actual is not None else []
+        if spec.uncertainty is not None and spec.uncertainty.kind == "vertices":
+            arms += [(f"uncertainty.plants[{i}]", item) for i, item in enumerate(spec.uncertainty.plants)]
+        for path, model in arms:
+            if model.kind == "planar_manipulator":
+                raise SpecError(f"an arm (kind planar_manipulator) needs a planar_manipulator design plant, got "
+                                f"{spec.plant.kind!r}", path=f"{path}.kind")
         if spec.learning.law == "newton" and spec.uncertainty is not None:
             raise SpecError("newton learning is certified locally on the design model only; plant sets "
                             "(uncertainty) need a linear law", path="uncertainty")
@@ -173,7 +180,46 @@ def _check_robot(spec: DesignSpec) -> bool:
         if isinstance(gamma, tuple) and len(gamma) not in (1, 3, 3 * n):
             raise SpecError(f"expected 1, 3 or {3 * n} adaptation gains, got {len(gamma)}",
                             path=path.replace(".law", ".gamma"))
-    if spec.verify.actual is not None or spec.uncertainty is not None:
-        raise SpecError("verify.actual and uncertainty are not implemented for planar_manipulator plants; "
-                        "edit the plant section instead", path="verify.actual" if spec.verify.actual else "uncertainty")
+    _check_robot_plants(spec, n)
+    _check_robot_studies(spec)
     return True
+
+
+def _check_robot_plants(spec: DesignSpec, n: int) -> None:
+    """verify.actual and the vertices of an uncertainty set of a robot design are arms of n links."""
+    arms = [("verify.actual", spec.verify.actual)] if spec.verify.actual is not None else []
+    uncertainty = spec.uncertainty
+    if uncertainty is not None:
+        if uncertainty.kind != "vertices":
+            raise SpecError(f"the plant set of a planar_manipulator design is a list of arms: expected uncertainty "
+                            f"kind vertices, got {uncertainty.kind!r}", path="uncertainty.kind")
+        arms += [(f"uncertainty.plants[{i}]", item) for i, item in enumerate(uncertainty.plants)]
+    for path, model in arms:
+        if model.kind != "planar_manipulator":
+            raise SpecError(f"expected an arm (kind planar_manipulator) like the design plant, got {model.kind!r}",
+                            path=f"{path}.kind")
+        if model.disturbance is not None:
+            raise SpecError("the torque disturbance belongs to the task: give it once, in plant.disturbance",
+                            path=f"{path}.disturbance")
+        for key in ("masses", "lengths", "com", "inertia", "rotor_inertia", "friction"):
+            values = getattr(model, key)
+            if values is not None and len(values) != n:
+                raise SpecError(f"expected {n} entries, one per link of the design arm, got {len(values)}",
+                                path=f"{path}.{key}")
+        for index, item in enumerate(model.friction or ()):
+            if item.fbrk < item.fc:
+                raise SpecError(f"expected a breakaway torque fbrk >= fc = {item.fc:g} N m, got {item.fbrk:g}",
+                                path=f"{path}.friction[{index}].fbrk")
+
+
+def _check_robot_studies(spec: DesignSpec) -> None:
+    """The studies that need a linear law's lifted model are refused for the robot laws."""
+    verify = spec.verify
+    studies = [("verify.noise.runs", verify.noise.runs > 0), ("verify.delay_study", verify.delay_study is not None),
+               ("verify.identification", verify.identification is not None),
+               ("verify.generalisation", verify.generalisation is not None)]
+    for path, used in studies:
+        if used:
+            raise SpecError("this study predicts with a linear law's lifted model, which the robot laws do not have "
+                            "(their argument is the composite energy); measurement noise alone (verify.noise."
+                            "output_std with runs: 0) is simulated", path=path)

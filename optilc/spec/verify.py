@@ -13,7 +13,7 @@ from pydantic import BeforeValidator, Field
 from pydantic_core import PydanticCustomError
 
 from optilc.spec.fields import Number, NumberTuple, SpecModel, _integer, _number, _number_list
-from optilc.spec.plant import LtiModel, PlantModel
+from optilc.spec.plant import ManipulatorModel, PlantModel, StateSpaceModel, TransferFunctionModel
 from optilc.spec.task import Variables
 
 __all__ = [
@@ -26,11 +26,15 @@ __all__ = [
 # Plant sets
 # ---------------------------------------------------------------------------------------------
 
+#: A vertex of a plant set: an LTI plant, or an arm of a robot design.
+VertexModel = Annotated[Union[TransferFunctionModel, StateSpaceModel, ManipulatorModel], Field(discriminator="kind")]
+
+
 class VertexSet(SpecModel):
-    """The plant set is the convex hull of a list of vertex plants (the design plant apart)."""
+    """The plant set is the convex hull of a list of vertex plants (the design plant apart); arms for a robot."""
 
     kind: Literal["vertices"]
-    plants: Annotated[tuple[LtiModel, ...], Field(min_length=1)]
+    plants: Annotated[tuple[VertexModel, ...], Field(min_length=1)]
     samples: Annotated[int, Field(ge=0, le=200), BeforeValidator(_integer)] = 10
     seed: Annotated[int, Field(ge=0), BeforeValidator(_integer)] = 0
 

@@ -6,12 +6,12 @@ from optilc.studies.comparison import Scheme, compare_laws, trials_to_reach
 from optilc.studies.delay import DelayCase, DelayStudy, delay_study, delay_study_of_design
 from optilc.studies.identification import IdentificationStudy, identification_study
 from optilc.studies.monte_carlo import MonteCarloStudy, NoisePrediction, monte_carlo_study, predict_noise
-from optilc.studies.robot import RobotEnergy, StepCheck, step_halving, trial_energies
+from optilc.studies.robot import RobotEnergy, RobotStudy, StepCheck, robot_study, step_halving, trial_energies
 from optilc.studies.task_generalisation import GeneralisationResult, NoiseStudy, generalisation, noise_study
 
 __all__ = [
     "Assessment", "DelayCase", "DelayStudy", "GeneralisationResult", "IdentificationStudy", "MonteCarloStudy",
-    "NoisePrediction", "NoiseStudy", "RobotEnergy", "Scheme", "assess", "compare_laws", "delay_study",
+    "NoisePrediction", "NoiseStudy", "RobotEnergy", "RobotStudy", "Scheme", "assess", "compare_laws", "delay_study",
     "delay_study_of_design", "generalisation", "identification_study", "monte_carlo_study", "noise_study",
-    "predict_noise", "step_halving", "StepCheck", "trial_energies", "trials_to_reach"
+    "predict_noise", "robot_study", "step_halving", "StepCheck", "trial_energies", "trials_to_reach"
 ]

@@ -63,7 +63,6 @@ def compare_laws(built, *, primary_certificate, primary_history, progress=lambda
     """
     from optilc.analysis.certificate import certify
     from optilc.design.builder import law_of
-    from optilc.simulation import experiment as ilc
 
     spec = built.spec
     schemes = [Scheme(name=spec.learning.law, path="learning", law=built.law, certificate=primary_certificate,
@@ -71,13 +70,10 @@ def compare_laws(built, *, primary_certificate, primary_history, progress=lambda
     for index, learning in enumerate(spec.compare or ()):
         path = f"compare[{index}]"
         law, synthesis = law_of(learning, spec=spec, loop=built.loop, plant_set=built.plant_set, t=built.t,
-                                reference=built.reference, variables=dict(spec.task.variables),
+                                reference=built.reference, variables=dict(getattr(spec.task, "variables", {})),
                                 disturbances=built.disturbances, path=path)
-        problem = ilc.LearningProblem(loop=built.loop, samples=built.t.size, reference=built.reference,
-                                      disturbances=built.disturbances)
-        certificate = certify(law, problem)
-        history = ilc.run(built.loop, law, reference=built.reference, trials=built.trials,
-                          disturbances=built.disturbances)
+        certificate = certify(law, built.problem())
+        history = built.run(law)
         progress(f"compare {learning.law}: error 2-norm {history.error_norm[0]:.4g} -> "
                  f"{history.error_norm[-1]:.4g} over {built.trials} trials")
         schemes.append(Scheme(name=learning.law, path=path, law=law, certificate=certificate, history=history,

@@ -21,7 +21,8 @@ import numpy as np
 
 from optilc.simulation.disturbances import Disturbances
 
-__all__ = ["STEP_TOLERANCE", "RobotEnergy", "StepCheck", "ideal_learning_input", "step_halving", "trial_energies"]
+__all__ = ["STEP_TOLERANCE", "RobotEnergy", "RobotStudy", "StepCheck", "ideal_learning_input", "robot_study", "step_halving",
+           "trial_energies"]
 
 #: Largest change of q (rad) allowed when the integration step is halved.
 STEP_TOLERANCE = 1e-5
@@ -160,3 +161,33 @@ def step_halving(built, law, history) -> StepCheck:
     fine_loop = loop.with_plant(loop.plant.with_substeps(2 * loop.plant.substeps))
     fine = fine_loop.simulate(last.u_ff, built.reference, **signals).y
     return StepCheck(substeps=loop.plant.substeps, dt=loop.dt, max_change=float(np.max(np.abs(coarse - fine))))
+
+
+@dataclass(frozen=True)
+class RobotStudy:
+    """The robot studies of one design: every law's trial energy and the integration check.
+
+    Attributes
+    ----------
+    energies : dict of str to RobotEnergy
+        Per law name (the primary law first, then the ``compare`` laws), on the design arm.
+    step_check : StepCheck
+        The primary law's last trial repeated with twice the RK4 sub-steps.
+    trial_seconds : float
+        Mean wall-clock time of one compiled trial of the primary law on the design arm, s.
+    """
+
+    energies: dict
+    step_check: StepCheck
+    trial_seconds: float
+
+
+def robot_study(built, history, schemes=None, *, trial_seconds: float) -> RobotStudy:
+    """Energies of the primary law's ``history`` (and of every scheme's) and the step-halving check."""
+    torque = None if built.disturbances.input is None else -built.disturbances.input
+    laws = [(built.law, history)] + [(scheme.law, scheme.history) for scheme in (schemes or ())[1:]]
+    energies = {law.name: trial_energies(trials, law, built.loop, reference_rate=built.reference_rate,
+                                         reference_acceleration=built.reference_acceleration, torque=torque)
+                for law, trials in laws}
+    return RobotStudy(energies=energies, step_check=step_halving(built, built.law, history),
+                      trial_seconds=float(trial_seconds))
