@@ -35,9 +35,9 @@ from optilc.laws import (
     QFilter,
     ZeroPhaseLowPass,
 )
+from optilc.models import LinearPlant, OdePlant, PlanarManipulator
 from optilc.models.lifted import LiftedSystem, lift, markov_parameters
 from optilc.models.prefilter import DiscretePrefilter, LeadLagPrefilter
-from optilc.plants import LinearPlant, OdePlant, PlanarManipulator
 from optilc.simulation.actuator import Actuator
 from optilc.simulation.experiment import Disturbances, History, run
 from optilc.simulation.loop import TrialRecord, TwoDofLoop

@@ -1,8 +1,9 @@
 """Run every design in designs/ on two versions of optilc and compare their summary.json.
 
 Behaviour is unchanged when every number agrees to ``--rtol`` (default 1e-12, with an absolute
-floor of ``--atol``) and every other value is equal. Wall-clock times, the date and the paths of
-the runs are left out (``IGNORED_KEYS``). The base version is checked out with ``git worktree``
+floor of ``--atol``), every other value is equal and no key is lost. Keys that only the later
+run has are listed as additions (summary.json welcomes extra keys); ``--no-additions`` fails on
+them too. Wall-clock times, the date and the paths of the runs are left out (``IGNORED_KEYS``). The base version is checked out with ``git worktree``
 into a temporary folder and run from there (``PYTHONPATH`` set to it), so one virtual
 environment serves both.
 
@@ -56,8 +57,11 @@ def differences(before, after, *, rtol: float, atol: float, path: str = "") -> l
         for key in sorted(set(before) | set(after)):
             if key in IGNORED_KEYS:
                 continue
-            if key not in before or key not in after:
-                found.append(f"{path}.{key}: only {'after' if key in after else 'before'}")
+            if key not in before:
+                found.append(f"{path}.{key}: added")
+                continue
+            if key not in after:
+                found.append(f"{path}.{key}: removed")
                 continue
             found += differences(before[key], after[key], rtol=rtol, atol=atol, path=f"{path}.{key}")
         return found
@@ -79,7 +83,8 @@ def differences(before, after, *, rtol: float, atol: float, path: str = "") -> l
     return [] if before == after else [f"{path}: {before!r} -> {after!r}"]
 
 
-def compare(before_dir: Path, after_dir: Path, names, *, rtol: float, atol: float) -> int:
+def compare(before_dir: Path, after_dir: Path, names, *, rtol: float, atol: float, additions: bool = True) -> int:
+    """Print the comparison of every design; returns how many differ (additions count unless allowed)."""
     failed = 0
     for name in names:
         files = [folder / name / "summary.json" for folder in (before_dir, after_dir)]
@@ -89,14 +94,18 @@ def compare(before_dir: Path, after_dir: Path, names, *, rtol: float, atol: floa
             continue
         before, after = (json.loads(f.read_text()) for f in files)
         found = differences(before, after, rtol=rtol, atol=atol)
-        numbers = _count_numbers(after)
-        if found:
+        added = [line for line in found if line.endswith(": added")]
+        changed = [line for line in found if not line.endswith(": added")]
+        numbers = _count_numbers(before)
+        if changed or (added and not additions):
             failed += 1
-            print(f"{name}: {len(found)} difference(s) among {numbers} numbers")
-            for line in found[:20]:
+            print(f"{name}: {len(changed)} difference(s) among the {numbers} numbers before, {len(added)} key(s) added")
+            for line in (changed + added)[:30]:
                 print(f"    {line}")
         else:
-            print(f"{name}: equal ({numbers} numbers, rtol {rtol:g})")
+            print(f"{name}: equal ({numbers} numbers before, rtol {rtol:g})"
+                  + (f"; {len(added)} key(s) added: {', '.join(line[:-7] for line in added[:6])}"
+                     + (" ..." if len(added) > 6 else "") if added else ""))
     return failed
 
 
@@ -115,6 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--after", type=Path, help="folder of later runs (default: run this checkout)")
     parser.add_argument("--rtol", type=float, default=1e-12)
     parser.add_argument("--atol", type=float, default=1e-12)
+    parser.add_argument("--no-additions", action="store_true", help="count added keys as differences")
     args = parser.parse_args(argv)
     if (args.base is None) == (args.before is None):
         parser.error("give --base REV or --before DIR")
@@ -135,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
             after = scratch / "after"
             run_designs(REPO, after)
         names = sorted(p.stem for p in (REPO / "designs").glob("*.yaml"))
-        failed = compare(before, after, names, rtol=args.rtol, atol=args.atol)
+        failed = compare(before, after, names, rtol=args.rtol, atol=args.atol, additions=not args.no_additions)
     print(f"{len(names) - failed} of {len(names)} designs equal")
     return 1 if failed else 0
 

@@ -93,6 +93,32 @@ def test_every_law_is_in_laws_all():
     assert found <= set(laws.__all__), sorted(found - set(laws.__all__))
 
 
+def test_every_plant_kind_is_in_optilc_plants():
+    import optilc.plants
+    from optilc.models import PLANT_KINDS
+
+    for kind, cls in PLANT_KINDS.items():
+        assert cls.__name__ in optilc.plants.__all__, kind
+        assert getattr(optilc.plants, cls.__name__) is cls
+        assert hasattr(cls, "from_spec"), kind
+
+
+def test_a_law_in_laws_all_is_found_by_its_name(monkeypatch):
+    """The builder finds a law by ``name`` among optilc.laws.__all__ (docs/architecture.md: three files)."""
+    import optilc.laws
+    from optilc.design.builder import build_law
+    from optilc.laws import PType
+
+    class MyLaw(PType):
+        name = "my_law"
+
+    monkeypatch.setattr(optilc.laws, "MyLaw", MyLaw, raising=False)
+    monkeypatch.setattr(optilc.laws, "__all__", [*optilc.laws.__all__, "MyLaw"])
+    section = type("Section", (), {"law": "my_law", "eta": 0.5, "delay": None})()
+    law = build_law(section, base_dir=REPO)
+    assert isinstance(law, MyLaw) and law.eta == 0.5
+
+
 @pytest.mark.parametrize("old, name, new", [
     ("optilc.sim", "TwoDofLoop", "optilc.simulation.loop"),
     ("optilc.sim", "Actuator", "optilc.simulation.actuator"),
@@ -139,7 +165,7 @@ def test_removed_robot_pipeline_names_say_what_replaced_them():
         warnings.simplefilter("ignore", DeprecationWarning)
         sys.modules.pop("optilc.robot", None)
         old = importlib.import_module("optilc.robot")
-    with pytest.raises(AttributeError, match=r"optilc\.robot\.run_scheme was removed .* design\.build\(spec\)\.run"):
+    with pytest.raises(AttributeError, match=r"optilc\.robot\.run_scheme was removed .*optilc\.design\.build\(spec\)\.run"):
         old.run_scheme  # noqa: B018
 
 

@@ -15,7 +15,7 @@ from optilc.design import plants, robot
 from optilc.design.built import Design
 from optilc.design.signals import _read_csv_matrix, signal_array
 from optilc.errors import SpecError
-from optilc.laws import LearningLaw, LiftedMatrix, PreviousFeedback, PType, QFilter, ZeroPhaseLowPass
+from optilc.laws import LearningLaw, LiftedMatrix, PType
 from optilc.simulation.experiment import Disturbances
 from optilc.simulation.loop import TwoDofLoop
 from optilc.spec.learning import ROBOT_LAWS
@@ -154,8 +154,7 @@ def _prefilter(spec):
 
 def _synthesised(learning) -> bool:
     """Laws whose gains come from a convex program (or a closed form) on the design model or set."""
-    return learning.law in ("robust_eta", "target", "fir", "norm_optimal", "constrained") or (
-        learning.law == "lifted" and learning.structure is not None)
+    return learning.law in ("robust_eta", "target", "fir") or (learning.law == "lifted" and learning.structure is not None)
 
 
 def synthesise_law(learning, *, loop: TwoDofLoop, plant_set, samples: int):
@@ -163,11 +162,9 @@ def synthesise_law(learning, *, loop: TwoDofLoop, plant_set, samples: int):
 
     Returns
     -------
-    (LearningLaw, result or None)
-        The law, and the synthesis result (None for the norm-optimal laws, which are closed
-        forms of the design model).
+    (LearningLaw, result)
+        The law and the synthesis result.
     """
-    from optilc.laws import PType
     from optilc.simulation.problem import LearningProblem
 
     nominal = LearningProblem(loop=loop, samples=samples)
@@ -175,19 +172,6 @@ def synthesise_law(learning, *, loop: TwoDofLoop, plant_set, samples: int):
     covered = [] if plant_set is None else [LearningProblem(loop=other, samples=samples) for other in plant_set.covered]
     problems = [nominal, *covered]
     law_name = learning.law
-    if law_name == "norm_optimal":
-        from optilc.laws.norm_optimal import NormOptimal
-
-        return NormOptimal(qe=learning.qe, s=learning.s, r=learning.r, delay=learning.delay), None
-    if law_name == "constrained":
-        from optilc.laws.constrained import ConstrainedNormOptimal
-
-        b = learning.bounds
-        return ConstrainedNormOptimal(
-            qe=learning.qe, s=learning.s, r=learning.r, delay=learning.delay,
-            u_ff_lower=None if b.u_ff is None else b.u_ff.lower, u_ff_upper=None if b.u_ff is None else b.u_ff.upper,
-            rate_max=b.rate, total_lower=None if b.total is None else b.total.lower,
-            total_upper=None if b.total is None else b.total.upper), None
     if law_name == "robust_eta":
         from optilc.synthesis.robust import robust_eta
 
@@ -256,25 +240,24 @@ def build_law(learning, *, base_dir: Path, t: np.ndarray | None = None, dt: floa
     if learning.law == "parameterised":
         return _parameterised_law(learning, base_dir=base_dir, t=t, dt=dt, reference=reference,
                                   variables=variables or {})
-    if learning.law == "p_type":
-        return PType(eta=_plain_gain(learning.eta), delay=learning.delay)
-    if learning.law == "previous_feedback":
-        return PreviousFeedback(gain=learning.gain, shift=learning.shift, delay=learning.delay)
-    if learning.law == "q_filter":
-        q = ZeroPhaseLowPass(cutoff=learning.q_filter.cutoff, order=learning.q_filter.order)
-        return QFilter(q=q, gp=_plain_gain(learning.gp), gd=_plain_gain(learning.gd), delay=learning.delay)
     if learning.law == "lifted":
         if isinstance(learning.A, tuple):
             A = np.asarray(learning.A, dtype=float)
         else:
             A = _read_csv_matrix(learning.A, base_dir=base_dir, path="learning.A")
         return LiftedMatrix(A=A, delay=learning.delay)
-    if learning.law == "newton":
-        from optilc.laws.newton import NewtonIlc
+    law_class = _law_classes().get(learning.law)
+    if law_class is None:
+        raise SpecError(f"unknown law {learning.law!r}", path="learning.law")
+    return law_class.from_spec(learning)
 
-        return NewtonIlc(beta=learning.beta, method=learning.method, regularisation=learning.regularisation,
-                         delay=learning.delay, tolerance=learning.tolerance, max_iterations=learning.max_iterations)
-    raise SpecError(f"unknown law {learning.law!r}", path="learning.law")
+
+def _law_classes() -> dict[str, type]:
+    """Law name -> class, for every class of ``optilc.laws.__all__`` with a ``from_spec``."""
+    import optilc.laws
+
+    classes = (getattr(optilc.laws, name) for name in optilc.laws.__all__)
+    return {cls.name: cls for cls in classes if isinstance(cls, type) and hasattr(cls, "from_spec")}
 
 
 def _parameterised_law(learning, *, base_dir, t, dt, reference, variables) -> LearningLaw:
@@ -350,6 +333,3 @@ def _regressor(entry, *, path: str):
     except ValueError as error:
         raise SpecError(str(error), path=path) from None
 
-
-def _plain_gain(gain):
-    return gain if isinstance(gain, float) else np.asarray(gain, dtype=float)

@@ -16,7 +16,6 @@ from optilc.design.built import Design
 from optilc.design.signals import signal_array
 from optilc.errors import SpecError
 from optilc.laws.adaptive import Ailc, AilcBaseline, PdIlc, RobotLaw
-from optilc.laws.q_filter import ZeroPhaseLowPass
 from optilc.models.manipulator import ManipulatorPlant, PlanarManipulator, StribeckFriction
 from optilc.models.pd_feedback import PdFeedback
 from optilc.models.trajectories import minimum_jerk
@@ -28,28 +27,14 @@ __all__ = ["arm", "arm_set", "build", "law_from_spec"]
 
 def arm(model, *, path: str) -> PlanarManipulator:
     """The arm of a ``planar_manipulator`` section (``plant``, ``verify.actual``, a vertex)."""
-    friction = None
-    if model.friction is not None:
-        friction = [StribeckFriction(fbrk=f.fbrk, fc=f.fc, f=f.f, vst=f.vst, vcoul=f.vcoul) for f in model.friction]
-    try:
-        return PlanarManipulator(masses=model.masses, lengths=model.lengths, com=model.com, inertia=model.inertia,
-                                 rotor_inertia=model.rotor_inertia, friction=friction, gravity=model.gravity)
-    except SpecError as error:
-        raise SpecError(error.message, path=f"{path}.{error.path}" if error.path else path) from None
+    return PlanarManipulator.from_spec(model, path=path)
 
 
 def law_from_spec(section, *, path: str) -> RobotLaw:
-    """A robot law from its spec section (PdIlcSpec, AilcSpec or AilcBaselineSpec)."""
-    q = None
-    if section.q_filter is not None:
-        q = ZeroPhaseLowPass(cutoff=section.q_filter.cutoff, order=section.q_filter.order)
+    """A robot law from its spec section (PdIlcSpec, AilcSpec or AilcBaselineSpec), errors at ``path``."""
+    cls = {"pd_ilc": PdIlc, "ailc": Ailc, "ailc_baseline": AilcBaseline}[section.law]
     try:
-        if section.law == "pd_ilc":
-            return PdIlc(beta=section.beta, q_filter=q)
-        cls = Ailc if section.law == "ailc" else AilcBaseline
-        gamma = np.atleast_1d(np.asarray(section.gamma, dtype=float))
-        theta0 = None if section.theta0 is None else np.asarray(section.theta0, dtype=float)
-        return cls(beta=section.beta, gamma=gamma, theta0=theta0, q_filter=q)
+        return cls.from_spec(section)
     except SpecError as error:
         raise SpecError(error.message, path=(error.path or "learning").replace("learning", path, 1)) from None
 

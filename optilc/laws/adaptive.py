@@ -159,6 +159,18 @@ class RobotLaw(LearningLaw):
     argument: ClassVar[str | None] = None
     assumptions: ClassVar[tuple[str, ...]] = ()
 
+    @classmethod
+    def from_spec(cls, section) -> RobotLaw:
+        """From a ``learning: {law: pd_ilc | ailc | ailc_baseline, beta, gamma, theta0, q_filter}`` section."""
+        q = None
+        if section.q_filter is not None:
+            q = ZeroPhaseLowPass(cutoff=section.q_filter.cutoff, order=section.q_filter.order)
+        if not hasattr(section, "gamma"):  # pd_ilc: no adaptation
+            return cls(beta=section.beta, q_filter=q)
+        gamma = np.atleast_1d(np.asarray(section.gamma, dtype=float))
+        theta0 = None if section.theta0 is None else np.asarray(section.theta0, dtype=float)
+        return cls(beta=section.beta, gamma=gamma, theta0=theta0, q_filter=q)
+
     def __post_init__(self):
         if not (np.isfinite(self.beta) and 0 < self.beta <= 1):
             raise SpecError(f"expected a learning gain in (0, 1], got {self.beta!r}", path="learning.beta")

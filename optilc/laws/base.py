@@ -25,7 +25,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from optilc.simulation.loop import TrialRecord
     from optilc.simulation.problem import LearningProblem
 
-__all__ = ["LearningLaw", "LinearLearning", "Workspace", "shift_back"]
+__all__ = ["LearningLaw", "LinearLearning", "Workspace", "shift_back", "spec_gain"]
 
 
 @dataclass(frozen=True)
@@ -58,7 +58,15 @@ class Workspace:
 
 
 class LearningLaw(ABC):
-    """Base class of learning laws."""
+    """Base class of learning laws.
+
+    A law that a spec's ``learning:`` section builds directly has a classmethod
+    ``from_spec(section)`` (the section's fields -> the constructor); :func:`optilc.design.build_law`
+    finds it by its ``name`` among the classes of ``optilc.laws.__all__``, so a new law is its
+    module, one line in ``optilc/laws/__init__.py`` and its section in ``optilc/spec/learning.py``.
+    Synthesised laws (a convex program on the design model) are built by
+    :func:`optilc.design.builder.synthesise_law` instead.
+    """
 
     #: Name used in specs and summary.json.
     name: str = ""
@@ -91,6 +99,11 @@ class LearningLaw(ABC):
                 f"expected a delay shorter than the trial ({problem.samples} samples), got {used}",
                 path="learning.delay")
         return Workspace(samples=problem.samples, delay=used, window=problem.samples - used)
+
+
+def spec_gain(value):
+    """A gain from a spec section: a float stays, a list or matrix (tuples) becomes an ndarray."""
+    return value if isinstance(value, float) else np.asarray(value, dtype=float)
 
 
 def shift_back(signal: np.ndarray, shift: int, window: int) -> np.ndarray:

@@ -153,6 +153,16 @@ class ConstrainedNormOptimal(LearningLaw):
     max_iter: int = 50000
     name = "constrained"
 
+    @classmethod
+    def from_spec(cls, section) -> ConstrainedNormOptimal:
+        """From a ``learning: {law: constrained, qe, s, r, delay, bounds: {u_ff, rate, total}}`` section."""
+        b = section.bounds
+        return cls(qe=section.qe, s=section.s, r=section.r, delay=section.delay,
+                   u_ff_lower=None if b.u_ff is None else b.u_ff.lower,
+                   u_ff_upper=None if b.u_ff is None else b.u_ff.upper, rate_max=b.rate,
+                   total_lower=None if b.total is None else b.total.lower,
+                   total_upper=None if b.total is None else b.total.upper)
+
     def __post_init__(self):
         self.unconstrained  # noqa: B018 -- NormOptimal checks qe, s, r and delay
         for field_name, key in (("u_ff_lower", "u_ff.lower"), ("u_ff_upper", "u_ff.upper"),

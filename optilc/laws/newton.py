@@ -79,6 +79,12 @@ class NewtonIlc(LearningLaw):
     tolerance: float = 1e-10
     max_iterations: int = 200
     name = "newton"
+
+    @classmethod
+    def from_spec(cls, section) -> NewtonIlc:
+        """From a ``learning: {law: newton, beta, method, regularisation, delay, ...}`` section."""
+        return cls(beta=section.beta, method=section.method, regularisation=section.regularisation,
+                   delay=section.delay, tolerance=section.tolerance, max_iterations=section.max_iterations)
     #: No lifted linear model: optilc.studies.assessment.assess and certify refuse it with a clear message.
     nonlinear = True
 

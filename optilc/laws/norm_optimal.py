@@ -71,6 +71,11 @@ class NormOptimal(LearningLaw):
     delay: int | None = None
     name = "norm_optimal"
 
+    @classmethod
+    def from_spec(cls, section) -> NormOptimal:
+        """From a ``learning: {law: norm_optimal, qe, s, r, delay}`` section."""
+        return cls(qe=section.qe, s=section.s, r=section.r, delay=section.delay)
+
     def __post_init__(self):
         _check_weight(self.qe, "learning.qe", positive=True)
         _check_weight(self.s, "learning.s", positive=False)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from optilc.errors import SpecError
-from optilc.laws.base import LearningLaw, LinearLearning, Workspace, as_gain, shift_back
+from optilc.laws.base import LearningLaw, LinearLearning, Workspace, as_gain, shift_back, spec_gain
 from optilc.models.lifted import toeplitz_blocks
 
 __all__ = ["PType", "PreviousFeedback"]
@@ -33,6 +33,11 @@ class PType(LearningLaw):
     eta: object
     delay: int | None = None
     name = "p_type"
+
+    @classmethod
+    def from_spec(cls, section) -> PType:
+        """From a ``learning: {law: p_type, eta, delay}`` section."""
+        return cls(eta=spec_gain(section.eta), delay=section.delay)
 
     def init(self, problem) -> Workspace:
         workspace = self._workspace(problem, self.delay)
@@ -80,6 +85,11 @@ class PreviousFeedback(LearningLaw):
     shift: int | None = None
     delay: int | None = None
     name = "previous_feedback"
+
+    @classmethod
+    def from_spec(cls, section) -> PreviousFeedback:
+        """From a ``learning: {law: previous_feedback, gain, shift, delay}`` section."""
+        return cls(gain=section.gain, shift=section.shift, delay=section.delay)
 
     def init(self, problem) -> Workspace:
         if problem.loop.feedback is None:

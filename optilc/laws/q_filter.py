@@ -16,7 +16,7 @@ from functools import cached_property
 import numpy as np
 
 from optilc.errors import SpecError
-from optilc.laws.base import LearningLaw, LinearLearning, Workspace, as_gain, shift_back
+from optilc.laws.base import LearningLaw, LinearLearning, Workspace, as_gain, shift_back, spec_gain
 from optilc.models.lifted import toeplitz_blocks
 
 __all__ = ["QFilter", "ZeroPhaseLowPass"]
@@ -95,6 +95,12 @@ class QFilter(LearningLaw):
     gd: object = 0.0
     delay: int | None = None
     name = "q_filter"
+
+    @classmethod
+    def from_spec(cls, section) -> QFilter:
+        """From a ``learning: {law: q_filter, q_filter: {cutoff, order}, gp, gd, delay}`` section."""
+        q = ZeroPhaseLowPass(cutoff=section.q_filter.cutoff, order=section.q_filter.order)
+        return cls(q=q, gp=spec_gain(section.gp), gd=spec_gain(section.gd), delay=section.delay)
 
     def _gains(self, problem):
         return (as_gain(self.gp, nu=problem.nu, ny=problem.ny, path="learning.gp"),

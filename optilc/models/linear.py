@@ -15,7 +15,7 @@ import numpy as np
 from optilc.errors import DimensionError, SpecError
 from optilc.spec.expressions import from_roots
 
-__all__ = ["LinearPlant", "discretise", "from_roots", "from_state_space", "from_transfer_function"]
+__all__ = ["LinearPlant", "coefficients", "discretise", "from_roots", "from_state_space", "from_transfer_function"]
 
 #: Discretisation methods accepted by control.sample_system.
 DISCRETISATION_METHODS = ("zoh", "foh", "tustin", "bilinear", "backward_diff", "euler", "impulse")
@@ -48,6 +48,18 @@ class LinearPlant:
     def dt(self) -> float:
         """Sample time in seconds."""
         return float(self.system.dt)
+
+    @classmethod
+    def from_spec(cls, model, *, dt: float, continuous: bool, name: str, path: str,
+                  variables: dict[str, float]) -> LinearPlant:
+        """From a ``transfer_function`` or ``state_space`` section (text coefficients: task variables)."""
+        if model.kind == "transfer_function":
+            num = coefficients(model.num, variables, path=f"{path}.num")
+            den = coefficients(model.den, variables, path=f"{path}.den")
+            return from_transfer_function(num, den, dt=dt, continuous=continuous, method=model.method, name=name,
+                                          path=path)
+        return from_state_space(model.A, model.B, model.C, model.D, dt=dt, continuous=continuous,
+                                method=model.method, name=name, path=path)
 
     @property
     def nx(self) -> int:
@@ -180,3 +192,16 @@ def _poly_text(coefficients: np.ndarray, var: str) -> str:
         coef = f"{c:.6g}" if (mono == "" or abs(c) != 1) else ("-" if c < 0 else "")
         terms.append(f"{coef}{mono}")
     return " + ".join(terms).replace("+ -", "- ") or "0"
+
+
+def coefficients(values, variables: dict[str, float], *, path: str) -> list[float]:
+    """Polynomial coefficients with text entries evaluated as expressions of task variables."""
+    from optilc.spec.expressions import parse
+
+    out = []
+    for index, value in enumerate(values):
+        if isinstance(value, str):
+            expression = parse(value, variables=tuple(variables), path=f"{path}[{index}]")
+            value = float(expression.evaluate(**{name: variables[name] for name in expression.names}))
+        out.append(value)
+    return out

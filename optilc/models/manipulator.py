@@ -152,6 +152,22 @@ class PlanarManipulator:
     def __setattr__(self, name, value):
         raise AttributeError(f"PlanarManipulator is immutable: cannot set {name!r}")
 
+    @classmethod
+    def from_spec(cls, model, *, path: str = "plant", **_loop) -> PlanarManipulator:
+        """The arm of a ``planar_manipulator`` section (``plant``, ``verify.actual``, a vertex of a set).
+
+        The loop's keywords (``dt``, ``continuous``, ...) are accepted and unused: the sampled arm
+        (:class:`ManipulatorPlant`) needs the motion, and :mod:`optilc.design.robot` builds it.
+        """
+        friction = None
+        if model.friction is not None:
+            friction = [StribeckFriction(fbrk=f.fbrk, fc=f.fc, f=f.f, vst=f.vst, vcoul=f.vcoul) for f in model.friction]
+        try:
+            return cls(masses=model.masses, lengths=model.lengths, com=model.com, inertia=model.inertia,
+                       rotor_inertia=model.rotor_inertia, friction=friction, gravity=model.gravity)
+        except SpecError as error:
+            raise SpecError(error.message, path=f"{path}.{error.path}" if error.path else path) from None
+
     def __repr__(self) -> str:
         return (f"PlanarManipulator(masses={list(self.masses)}, lengths={list(self.lengths)}, "
                 f"com={list(self.com)}, inertia={list(self.inertia)}, rotor_inertia={list(self.rotor_inertia)}, "

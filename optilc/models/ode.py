@@ -230,6 +230,15 @@ class OdePlant:
                    initial_state=np.array(x0), dt=float(dt), continuous=bool(continuous),
                    substeps=substeps, integrator=integrator, tolerance=float(tolerance), name=name, path=path)
 
+    @classmethod
+    def from_spec(cls, model, *, dt: float, continuous: bool, name: str, path: str,
+                  variables: dict[str, float]) -> OdePlant:
+        """From an ``ode`` section (``variables`` unused: ode plants name their own parameters)."""
+        return cls.from_expressions(
+            states=dict(model.states), inputs=list(model.inputs), outputs=dict(model.outputs),
+            parameters=dict(model.parameters), initial_state=dict(model.initial_state), dt=dt, continuous=continuous,
+            substeps=model.substeps, integrator=model.integrator, tolerance=model.tolerance, name=name, path=path)
+
     def with_substeps(self, substeps: int) -> OdePlant:
         """The same plant integrated with ``substeps`` RK4 steps per sample."""
         return dataclasses.replace(self, substeps=substeps, _trial_functions={})
