@@ -130,6 +130,12 @@ def _check_names(names: Sequence[str] | None, channels: int, name: str) -> None:
         raise DimensionError(f"{name}: expected {channels} names, got {len(names)}")
 
 
+#: Time plots draw every sample of trials up to MAX_POINTS samples, and about LONG_TRIAL_POINTS
+#: (every k-th sample) of longer ones.
+MAX_POINTS = 2000
+LONG_TRIAL_POINTS = 1000
+
+
 def _signals_figure(
     t: np.ndarray,
     signals: Mapping[str, np.ndarray],
@@ -152,6 +158,13 @@ def _signals_figure(
     channels = widths.pop()
     _check_names(channel_names, channels, "channel_names")
 
+    # Long trials (a robot's 16,001 samples) are drawn at every step-th sample: the SVG stays small
+    # and the figure looks the same at its resolution; up to MAX_POINTS samples all are drawn.
+    step = 1 if times.size <= MAX_POINTS else int(np.ceil(times.size / LONG_TRIAL_POINTS))
+    if step > 1:
+        times = times[::step]
+        arrays = {name: values[::step] for name, values in arrays.items()}
+        reference = None if reference is None else reference[::step]
     fig, axes = _channel_axes(channels)
     for j, ax in enumerate(axes):
         if reference is not None:
