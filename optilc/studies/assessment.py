@@ -89,19 +89,21 @@ def _assess_on_design_model(history, law, problem) -> Assessment:
     The same law runs the same number of trials on the non-linear design loop (the problem's
     reference and repetitive disturbances, no noise); on the design model the prediction equals
     the simulation, on an actual plant the deviation measures the mismatch. No limit is
-    predicted (NaN).
+    predicted (NaN). A history that ran on the design loop without measurement noise or
+    trial-varying disturbances (taken to be the problem's own) is its own prediction: the
+    second run would repeat it exactly, so it is not made.
     """
     from optilc.simulation.experiment import Disturbances, run
 
+    if problem.reference is None:
+        raise SpecError(f"assessing {law.name} learning needs the task's reference in the LearningProblem",
+                        path="task.reference")
     deterministic = problem.disturbances is None or max(
         problem.disturbances.noise_std, problem.disturbances.output_varying_std,
         problem.disturbances.input_varying_std) == 0
     if not history.actual and deterministic:
         # The same law on the same noise-free design loop: a second run would repeat these trials exactly.
         return _assessment(history, history.error_norm, float("nan"))
-    if problem.reference is None:
-        raise SpecError(f"assessing {law.name} learning needs the task's reference in the LearningProblem",
-                        path="task.reference")
     quiet = None if problem.disturbances is None else Disturbances(output=problem.disturbances.output,
                                                                    input=problem.disturbances.input)
     model = run(problem.loop, law, reference=problem.reference, trials=len(history.trials) - 1, disturbances=quiet,
