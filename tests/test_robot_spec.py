@@ -193,3 +193,28 @@ def test_report_shows_the_comparison(one_dof_report):
         assert text in html, text
     assert html.count("<svg") >= 6
     assert "<script" not in html
+
+
+def test_robot_design_on_an_actual_arm_and_a_set_of_arms(tmp_path):
+    """One pipeline: a robot spec runs on verify.actual and on the arms of its set, like any spec."""
+    arm = {"kind": "planar_manipulator", "lengths": [0.5], "rotor_inertia": [0.2],
+           "friction": [{"fbrk": 2.0, "fc": 1.5, "f": 0.8, "vst": 0.1, "vcoul": 0.05}]}
+    data = _robot(**{"verify.trials": 2, "verify.actual": {**arm, "masses": [2.4]},
+                     "uncertainty": {"kind": "vertices", "plants": [{**arm, "masses": [1.6]}, {**arm, "masses": [2.4]}],
+                                     "samples": 1, "seed": 3},
+                     "task.waypoints": [[0.0], [0.5]], "task.move_times": [0.5], "task.dwell_times": [0.05, 0.05]})
+    path = tmp_path / "arm.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    out = tmp_path / "report"
+    assert cli.main(["design", str(path), "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    actual = summary["verification"]["actual"]
+    assert actual is not None and len(actual["error_norm"]) == 3
+    # The heavier actual arm tracks differently from the design arm: a real second run.
+    assert actual["error_norm"][0] != summary["verification"]["error_norm"][0]
+    assert summary["verification"]["set"]["plants"] == 3
+    assert summary["design"]["certificate"]["robust"] is False
+    html = (out / "report.html").read_text(encoding="utf-8")
+    for text in ("Verification on the actual plant", "Verification on plants drawn from the set",
+                 "verified by the trials only", "Trial energy V^j"):
+        assert text in html, text

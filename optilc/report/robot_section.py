@@ -65,7 +65,7 @@ def robot_summary(design, history, schemes, study) -> dict:
         "integration": {"method": "rk4", "substeps": plant.substeps, "step": check.step, "sample_time": plant.dt,
                         "step_halving_max_change": check.max_change, "tolerance": check.tolerance,
                         "passed": check.passed, "trial_seconds": study.trial_seconds,
-                        "compiled": "CasADi mapaccum of the loop step (virtual machine, no JIT)"},
+                        "compiled": "CasADi mapaccum (virtual machine, no JIT)"},
     }
 
 
