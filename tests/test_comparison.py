@@ -147,7 +147,6 @@ def test_newton_as_the_primary_law(beta):
         assert np.all(np.abs(ratios[1:] - 0.5) < 0.05), ratios
 
 
-
 @pytest.mark.parametrize("entry, match", [
     ("  - {law: lifted, A: [[1.0, 0.0], [0.0, 1.0]]}", r"compare\[0\]\.A: expected shape \(59, 59\)"),
     ("  - {law: fir, taps_before: 3, taps_after: 3, frequencies: 8}", r"compare\[0\]\.frequencies: expected a number >= 16"),

@@ -12,6 +12,7 @@ from optilc.simulation.trial_map import TrialMap
 
 __all__ = ['TrajectoryIterations', 'trajectory_iterations']
 
+
 @dataclass(frozen=True)
 class TrajectoryIterations:
     """A linear law's trial-to-trial iteration, linearised along trials of a non-linear loop.

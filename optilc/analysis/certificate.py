@@ -26,6 +26,7 @@ from optilc.models.lifted import LiftedSystem, is_long
 
 __all__ = ['Certificate', 'ParameterIteration', 'certify', 'parameter_iteration']
 
+
 @dataclass(frozen=True)
 class ParameterIteration:
     """The iteration of a parameterised feed-forward in its parameters (ILC-NOTES 5.4.3).

@@ -28,8 +28,6 @@ TRANSIENT_TRIALS = 200
 TRANSIENT_LIMIT = 400
 
 
-
-
 #: Oversampling of the frequency grid of the long-trial singular-value bound.
 FREQUENCY_OVERSAMPLING = 16
 

@@ -13,6 +13,7 @@ from optilc.simulation.trial_map import TrialMap
 
 __all__ = ['NewtonCertificate', 'newton_certificate']
 
+
 @dataclass(frozen=True)
 class NewtonCertificate:
     """Local convergence of Newton / Gauss-Newton ILC about one feed-forward, from exact Jacobians.

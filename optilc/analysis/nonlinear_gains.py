@@ -16,6 +16,7 @@ from optilc.simulation.trial_map import TrialMap, _learned, structural_delay
 
 __all__ = ['GainBounds', 'gain_bounds']
 
+
 @dataclass(frozen=True)
 class GainBounds:
     """Instantaneous gains ``g(t) = d y(t+m)/d u_ff(t)`` along visited trajectories, and their bounds.

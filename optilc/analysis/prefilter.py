@@ -8,6 +8,7 @@ from optilc.models.prefilter import _closed_loop_radius
 
 __all__ = ['conditioning']
 
+
 def conditioning(loop, samples: int) -> dict:
     """Conditioning of the open-loop plant's lifted H against the loop map that is learned on.
 

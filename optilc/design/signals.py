@@ -13,6 +13,7 @@ from optilc.spec import expressions as expr
 
 __all__ = ['signal_array']
 
+
 def signal_array(value, *, t: np.ndarray, channels: int, path: str, base_dir: Path) -> np.ndarray:
     """(N, channels) array of a spec signal: number, expression, CSV, or a list per channel."""
     if isinstance(value, (list, tuple)):

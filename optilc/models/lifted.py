@@ -313,6 +313,7 @@ def _markov_from(system, samples: int, delay: int | None):
 def _tf_order(system) -> int:
     return max(len(np.atleast_1d(den)) - 1 for row in system.den for den in row)
 
+
 def is_long(lifted: LiftedSystem) -> bool:
     """True when the lifted window is too long for dense analysis (see DENSE_LIMIT)."""
     return lifted.samples * max(lifted.ny, lifted.nu) > DENSE_LIMIT

@@ -10,6 +10,7 @@ from optilc.errors import DimensionError, SpecError
 
 __all__ = ['Actuator']
 
+
 @dataclass(frozen=True)
 class Actuator:
     """Actuator limits between the controller and the plant (a non-linear loop element).

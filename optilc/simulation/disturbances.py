@@ -11,6 +11,7 @@ from optilc.errors import SpecError
 
 __all__ = ['Disturbances', 'coloured_noise']
 
+
 def coloured_noise(rng: np.random.Generator, samples: int, channels: int, *, std: float,
                    pole: float = 0.0) -> np.ndarray:
     """Stationary first-order (AR(1)) Gaussian noise, independent per channel.

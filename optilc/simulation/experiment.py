@@ -21,7 +21,6 @@ from optilc.simulation.problem import LearningProblem
 __all__ = ['Disturbances', 'History', 'run']
 
 
-
 @dataclass(frozen=True)
 class History:
     """Signals of every trial, trial 0 first (before any learning).

@@ -325,6 +325,7 @@ def evaluate_signal(text_or_number: str | float, *, t: np.ndarray, path: str) ->
         raise SpecError(f"expected a finite number; got {text_or_number!r}", path=path)
     return np.full(times.shape, float(text_or_number))
 
+
 def from_roots(roots, *, gain: float = 1.0) -> np.ndarray:
     """Polynomial coefficients ``gain * prod (x - root)`` (complex roots in conjugate pairs)."""
     roots = np.asarray(roots, dtype=complex)

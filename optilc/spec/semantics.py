@@ -16,6 +16,7 @@ from optilc.spec.task import RobotTaskSpec
 # Semantic checks
 # ---------------------------------------------------------------------------------------------
 
+
 def _check_distinct_laws(laws) -> None:
     """Comparison schemes are keyed by law name: each law may appear once."""
     names = [law.law for _, law in laws]

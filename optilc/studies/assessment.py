@@ -13,6 +13,7 @@ from optilc.models.lifted import is_long
 
 __all__ = ['Assessment', 'assess']
 
+
 @dataclass(frozen=True)
 class Assessment:
     """Simulated trials against what the lifted model predicts.
