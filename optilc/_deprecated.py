@@ -17,7 +17,7 @@ import sys
 import types
 import warnings
 
-__all__ = ["MOVED_MODULES", "MOVED_NAMES", "REMOVED_NAMES", "install", "moved_name"]
+__all__ = ["MOVED_MODULES", "MOVED_NAMES", "REMOVED_MODULES", "REMOVED_NAMES", "install", "moved_name"]
 
 #: Old module -> the modules that now hold what it held, searched in order.
 MOVED_MODULES: dict[str, tuple[str, ...]] = {
@@ -53,6 +53,14 @@ REMOVED_NAMES: dict[tuple[str, str], str] = {
                     "RobotDesign", "verify")},
     ("optilc.robot", "RobotStudy"): "optilc.studies.robot.robot_study (energies and the step-halving check)",
     ("optilc.robot", "trial_energy"): "optilc.studies.robot.trial_energies (of a History)",
+    ("optilc.robot", "build"): "optilc.design.build(spec), which returns the generic Design",
+    ("optilc.robot", "step_halving"): "optilc.studies.robot.step_halving(built, law, history)",
+    ("optilc.robot", "ideal_learning_input"): "optilc.studies.robot.ideal_learning_input (arm, law, reference, ...)",
+}
+
+#: Modules that are gone, with what replaced them.
+REMOVED_MODULES: dict[str, str] = {
+    "optilc.report.compare": "the robot sections are part of the design report: optilc.report.robot_section",
 }
 
 #: Names that left a package which still exists: (package, name) -> new module.
@@ -63,8 +71,27 @@ MOVED_NAMES: dict[tuple[str, str], str] = {
 
 
 def _warn(old: str, new: str) -> None:
+    """Warn, attributed to the user's line (past this module, the import system and package hooks)."""
     warnings.warn(f"{old} is deprecated and will be removed in optilc 0.3; use {new}",
-                  DeprecationWarning, stacklevel=3)
+                  DeprecationWarning, stacklevel=_caller_stacklevel())
+
+
+def _caller_stacklevel() -> int:
+    """The ``stacklevel`` of the first frame outside this module and the package ``__getattr__`` hooks.
+
+    ``warnings.warn`` itself passes over the import system's frames (``importlib._bootstrap``),
+    so they are not counted here.
+    """
+    frame, level = sys._getframe(2), 2
+    while frame is not None:
+        name = frame.f_code.co_filename
+        if name.startswith("<frozen importlib"):
+            frame = frame.f_back
+            continue
+        if name != __file__ and frame.f_code.co_name != "__getattr__":
+            break
+        frame, level = frame.f_back, level + 1
+    return level
 
 
 def moved_name(package: str, name: str):
@@ -86,13 +113,13 @@ class _AliasModule(types.ModuleType):
     def __getattr__(self, attribute: str):
         if attribute.startswith("__"):
             raise AttributeError(attribute)
+        replaced = REMOVED_NAMES.get((self.__name__, attribute))
+        if replaced is not None:  # checked first: a new name may stand where an old one with another meaning was
+            raise AttributeError(f"{self.__name__}.{attribute} was removed in optilc 0.2: {replaced}")
         for target in self.__targets:
             module = importlib.import_module(target)
             if hasattr(module, attribute):
                 return getattr(module, attribute)
-        replaced = REMOVED_NAMES.get((self.__name__, attribute))
-        if replaced is not None:
-            raise AttributeError(f"{self.__name__}.{attribute} was removed in optilc 0.2: {replaced}")
         raise AttributeError(f"module {self.__name__!r} has no attribute {attribute!r} (it moved to "
                              f"{' or '.join(self.__targets)})")
 
@@ -103,6 +130,9 @@ class _AliasFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     def find_spec(self, fullname, path=None, target=None):
         if fullname in MOVED_MODULES:
             return importlib.util.spec_from_loader(fullname, self)
+        if fullname in REMOVED_MODULES:
+            raise ModuleNotFoundError(f"{fullname} was removed in optilc 0.2: {REMOVED_MODULES[fullname]}",
+                                      name=fullname)
         return None
 
     def create_module(self, spec):

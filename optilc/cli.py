@@ -111,7 +111,8 @@ def _design(args) -> int:
     loops = [("design model", None)] + ([("actual plant", built.actual_loop)] if built.actual_loop else [])
     for label, actual in loops:
         run_started = time.perf_counter()
-        history = built.run(actual=actual, progress=not args.quiet and built.trials > 50)
+        # One line per trial when the run is long: many trials, or long trials (a robot's 16,001 samples).
+        history = built.run(actual=actual, progress=not args.quiet and (built.trials > 50 or built.samples > 10_000))
         seconds.append(time.perf_counter() - run_started)
         assessment = studies.assess(history, built.law, problem)
         runs.append(report.model.Verification(label=label, history=history, assessment=assessment))

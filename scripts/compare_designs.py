@@ -30,7 +30,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 #: Keys whose values are timings, dates, versions or paths of the run, not results.
-IGNORED_KEYS = frozenset({"date", "solve_time", "trial_seconds", "build_time", "seconds", "spec_path", "path",
+IGNORED_KEYS = frozenset({"date", "solve_time", "trial_seconds", "build_time", "seconds", "spec_path",
                           "optilc_version", "library_versions", "versions"})
 
 
@@ -83,10 +83,21 @@ def differences(before, after, *, rtol: float, atol: float, path: str = "") -> l
     return [] if before == after else [f"{path}: {before!r} -> {after!r}"]
 
 
-def compare(before_dir: Path, after_dir: Path, names, *, rtol: float, atol: float, additions: bool = True) -> int:
-    """Print the comparison of every design; returns how many differ (additions count unless allowed)."""
+def compare(before_dir: Path, after_dir: Path, names, *, rtol: float, atol: float, additions: bool = True,
+            codes: tuple[dict, dict] | None = None) -> int:
+    """Print the comparison of every design; returns how many differ (additions count unless allowed).
+
+    ``codes`` (exit codes of the runs before and after, by design) makes a design that failed on
+    one side only a difference, and one that failed on both a line of its own.
+    """
     failed = 0
     for name in names:
+        if codes is not None and (codes[0].get(name), codes[1].get(name)) != (0, 0):
+            both = codes[0].get(name) == codes[1].get(name)
+            print(f"{name}: exit {codes[0].get(name)} before, {codes[1].get(name)} after"
+                  + (" (the same failure on both sides)" if both else ""))
+            failed += not both
+            continue
         files = [folder / name / "summary.json" for folder in (before_dir, after_dir)]
         if not all(f.exists() for f in files):
             print(f"{name}: summary.json missing ({', '.join(str(f) for f in files if not f.exists())})")
@@ -130,22 +141,26 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("give --base REV or --before DIR")
     with tempfile.TemporaryDirectory(prefix="optilc-compare-") as scratch:
         scratch = Path(scratch)
-        before = args.before
+        before, codes = args.before, None
         if args.base is not None:
             tree = scratch / "base"
             subprocess.run(["git", "worktree", "add", "--detach", str(tree), args.base], cwd=REPO, check=True,
                            capture_output=True)
             try:
                 before = scratch / "before"
-                run_designs(tree, before)
+                codes = (run_designs(tree, before), {})
             finally:
                 subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=REPO, capture_output=True)
         after = args.after
         if after is None:
             after = scratch / "after"
-            run_designs(REPO, after)
+            after_codes = run_designs(REPO, after)
+            codes = (codes[0], after_codes) if codes is not None else None
+        elif codes is not None:
+            codes = None
         names = sorted(p.stem for p in (REPO / "designs").glob("*.yaml"))
-        failed = compare(before, after, names, rtol=args.rtol, atol=args.atol, additions=not args.no_additions)
+        failed = compare(before, after, names, rtol=args.rtol, atol=args.atol, additions=not args.no_additions,
+                         codes=codes)
     print(f"{len(names) - failed} of {len(names)} designs equal")
     return 1 if failed else 0
 

@@ -74,6 +74,19 @@ def test_public_names(path, name):
     assert getattr(module, name) is not None
 
 
+def test_every_name_in_every_all_exists():
+    """``from X import *`` works for every module: ``__all__`` names only what the module has."""
+    import pkgutil
+
+    import optilc
+
+    missing = []
+    for info in pkgutil.walk_packages(optilc.__path__, "optilc."):
+        module = importlib.import_module(info.name)
+        missing += [f"{info.name}.{name}" for name in getattr(module, "__all__", ()) if not hasattr(module, name)]
+    assert not missing, missing
+
+
 def test_every_law_is_in_laws_all():
     """Every concrete LearningLaw subclass (and the robot laws) is exported by optilc.laws."""
     import inspect
@@ -133,7 +146,7 @@ def test_a_law_in_laws_all_is_found_by_its_name(monkeypatch):
     ("optilc.plants.manipulator", "PlanarManipulator", "optilc.models.manipulator"),
     ("optilc.monte_carlo", "monte_carlo_study", "optilc.studies.monte_carlo"),
     ("optilc.robot", "law_from_spec", "optilc.design.robot"),
-    ("optilc.robot", "step_halving", "optilc.studies.robot"),
+    ("optilc.robot", "trial_energies", "optilc.studies.robot"),
     ("optilc.synthesis.least_squares", "ConstrainedLeastSquares", "optilc.laws.least_squares"),
 ])
 def test_old_import_paths_work_with_a_deprecation_warning(old, name, new):
@@ -167,6 +180,28 @@ def test_removed_robot_pipeline_names_say_what_replaced_them():
         old = importlib.import_module("optilc.robot")
     with pytest.raises(AttributeError, match=r"optilc\.robot\.run_scheme was removed .*optilc\.design\.build\(spec\)\.run"):
         old.run_scheme  # noqa: B018
+
+
+def test_deprecation_warnings_are_shown_at_the_users_line(tmp_path):
+    """Under Python's default filters a DeprecationWarning shows only when it points at __main__."""
+    script = tmp_path / "old.py"
+    script.write_text("import optilc.sim\nfrom optilc.analysis import assess\n")
+    result = subprocess.run([sys.executable, str(script)], cwd=REPO, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert f"{script}:1: DeprecationWarning: optilc.sim is deprecated" in result.stderr
+    assert f"{script}:2: DeprecationWarning: optilc.analysis.assess is deprecated" in result.stderr
+
+
+def test_removed_names_and_modules_say_what_replaced_them():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        sys.modules.pop("optilc.robot", None)
+        old = importlib.import_module("optilc.robot")
+    # A name of the old robot pipeline whose new namesake means something else is refused, not aliased.
+    with pytest.raises(AttributeError, match=r"optilc\.robot\.build was removed .* returns the generic Design"):
+        old.build  # noqa: B018
+    with pytest.raises(ModuleNotFoundError, match=r"optilc\.report\.compare was removed .*report\.robot_section"):
+        importlib.import_module("optilc.report.compare")
 
 
 def test_deprecated_alias_of_a_missing_name_is_an_attribute_error():

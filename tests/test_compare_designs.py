@@ -56,3 +56,14 @@ def test_compare_counts_designs_that_differ(tmp_path, capsys):
         (tmp_path / folder / "x" / "summary.json").write_text(json.dumps(data))
     assert compare_designs.compare(tmp_path / "before", tmp_path / "after", ["x"], rtol=1e-12, atol=1e-12) == 1
     assert "x: 1 difference(s)" in capsys.readouterr().out
+
+
+def test_a_design_that_fails_on_one_side_is_a_difference(tmp_path, capsys):
+    for folder in ("before", "after"):
+        (tmp_path / folder / "x").mkdir(parents=True)
+        (tmp_path / folder / "x" / "summary.json").write_text(json.dumps(BEFORE))
+    assert compare_designs.compare(tmp_path / "before", tmp_path / "after", ["x"], rtol=1e-12, atol=1e-12,
+                                   codes=({"x": 0}, {"x": 1})) == 1
+    assert "x: exit 0 before, 1 after" in capsys.readouterr().out
+    assert compare_designs.compare(tmp_path / "before", tmp_path / "after", ["x"], rtol=1e-12, atol=1e-12,
+                                   codes=({"x": 2}, {"x": 2})) == 0

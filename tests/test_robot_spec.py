@@ -58,6 +58,13 @@ def test_robot_designs_load_and_build():
     assert built.actual_loop is None and built.plant_set is None
 
 
+def test_robot_spec_takes_actuator_limits():
+    built = design.build(_load(_robot(actuator={"lower": -3.0, "upper": 3.0})))
+    assert built.loop.actuator is not None and built.loop.actuator.upper.tolist() == [3.0]
+    history = built.run()
+    assert np.max(np.abs(history.trials[0].u_applied)) <= 3.0 + 1e-12
+
+
 def test_robot_spec_takes_an_actual_arm_and_a_set_of_arms():
     heavier = {"kind": "planar_manipulator", "masses": [2.4], "lengths": [0.5], "rotor_inertia": [0.2],
                "friction": [{"fbrk": 2.0, "fc": 1.5, "f": 0.8, "vst": 0.1, "vcoul": 0.05}]}
@@ -83,6 +90,12 @@ def test_robot_spec_takes_an_actual_arm_and_a_set_of_arms():
      r"^uncertainty\.kind: the plant set of a planar_manipulator design is a list of arms"),
     ({"verify.noise": {"output_std": 0.001, "runs": 5}}, r"^verify\.noise\.runs: this study predicts with a linear"),
     ({"verify.delay_study": {"delays": [1, 2]}}, r"^verify\.delay_study: this study predicts"),
+    ({"structure": "prefilter"}, r"^structure: a robot learns the feed-forward torque u_l"),
+    ({"verify.actual": {"kind": "planar_manipulatr", "masses": [1.0], "lengths": [0.5]}},
+     r"^verify\.actual\.kind: expected one of .*'planar_manipulator', got 'planar_manipulatr'; did you mean"),
+    ({"uncertainty": {"kind": "vertices", "plants": [{"kind": "arm", "masses": [1.0]}]}},
+     r"(^|\s)uncertainty\.plants\[0\]\.kind: expected one of 'transfer_function', 'state_space', "
+     r"'planar_manipulator', got 'arm'"),
 ])
 def test_robot_spec_refuses_what_needs_a_linear_law(changes, pattern):
     with pytest.raises(SpecError, match=pattern):

@@ -8,7 +8,7 @@ design report quotes beside the convergence certificate (lower gains amplify les
 slower).
 
 The dense lifted matrices are used, so this is analysis of windows up to
-:data:`optilc.DENSE_LIMIT` samples x channels (DESIGN.md numerical rules).
+:data:`optilc.models.lifted.DENSE_LIMIT` samples x channels (DESIGN.md numerical rules).
 """
 
 from __future__ import annotations

@@ -246,18 +246,12 @@ def build_law(learning, *, base_dir: Path, t: np.ndarray | None = None, dt: floa
         else:
             A = _read_csv_matrix(learning.A, base_dir=base_dir, path="learning.A")
         return LiftedMatrix(A=A, delay=learning.delay)
-    law_class = _law_classes().get(learning.law)
-    if law_class is None:
-        raise SpecError(f"unknown law {learning.law!r}", path="learning.law")
-    return law_class.from_spec(learning)
-
-
-def _law_classes() -> dict[str, type]:
-    """Law name -> class, for every class of ``optilc.laws.__all__`` with a ``from_spec``."""
     import optilc.laws
 
-    classes = (getattr(optilc.laws, name) for name in optilc.laws.__all__)
-    return {cls.name: cls for cls in classes if isinstance(cls, type) and hasattr(cls, "from_spec")}
+    cls = optilc.laws.law_class(learning.law)
+    if cls is None:
+        raise SpecError(f"unknown law {learning.law!r}", path="learning.law")
+    return cls.from_spec(learning)
 
 
 def _parameterised_law(learning, *, base_dir, t, dt, reference, variables) -> LearningLaw:

@@ -15,7 +15,7 @@ import numpy as np
 from optilc.design.built import Design
 from optilc.design.signals import signal_array
 from optilc.errors import SpecError
-from optilc.laws.adaptive import Ailc, AilcBaseline, PdIlc, RobotLaw
+from optilc.laws.adaptive import RobotLaw
 from optilc.models.manipulator import ManipulatorPlant, PlanarManipulator, StribeckFriction
 from optilc.models.pd_feedback import PdFeedback
 from optilc.models.trajectories import minimum_jerk
@@ -32,7 +32,9 @@ def arm(model, *, path: str) -> PlanarManipulator:
 
 def law_from_spec(section, *, path: str) -> RobotLaw:
     """A robot law from its spec section (PdIlcSpec, AilcSpec or AilcBaselineSpec), errors at ``path``."""
-    cls = {"pd_ilc": PdIlc, "ailc": Ailc, "ailc_baseline": AilcBaseline}[section.law]
+    import optilc.laws
+
+    cls = optilc.laws.law_class(section.law)
     try:
         return cls.from_spec(section)
     except SpecError as error:
@@ -65,7 +67,12 @@ def build(spec) -> Design:
     plant = ManipulatorPlant(arm=design_arm, dt=task.dt, substeps=task.substeps,
                              initial_state=np.concatenate([trajectory.q[0], trajectory.qd[0]]))
     feedback = PdFeedback(L=spec.feedback.L, a=spec.feedback.a, dt=task.dt, channels=design_arm.n)
-    loop = TwoDofLoop(plant=plant, feedback=feedback)
+    actuator = None
+    if spec.actuator is not None:
+        from optilc.simulation.actuator import Actuator
+
+        actuator = Actuator(lower=spec.actuator.lower, upper=spec.actuator.upper, rate=spec.actuator.rate)
+    loop = TwoDofLoop(plant=plant, feedback=feedback, actuator=actuator)
     torque = None
     if spec.plant.disturbance is not None:
         torque = signal_array(spec.plant.disturbance, t=trajectory.t, channels=design_arm.n,

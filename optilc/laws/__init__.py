@@ -18,6 +18,18 @@ from optilc.laws.p_type import PreviousFeedback, PType
 from optilc.laws.parameterised import Parameterised
 from optilc.laws.q_filter import QFilter, ZeroPhaseLowPass
 
-__all__ = ["Ailc", "AilcBaseline", "ConstrainedLeastSquares", "ConstrainedNormOptimal", "FirLaw", "FitBounds",
+__all__ = ["law_class", "Ailc", "AilcBaseline", "ConstrainedLeastSquares", "ConstrainedNormOptimal", "FirLaw", "FitBounds",
            "FitResult", "LearningLaw", "LiftedMatrix", "LinearLearning", "NewtonIlc", "NormOptimal", "PType",
            "Parameterised", "PdIlc", "PreviousFeedback", "QFilter", "RobotLaw", "Workspace", "ZeroPhaseLowPass"]
+
+
+def law_class(name: str) -> type | None:
+    """The law class whose ``name`` is ``name`` and that a spec section builds (``from_spec``), or None.
+
+    Looked up among the classes of ``__all__``: a law exported here is found, with no table to edit.
+    """
+    for exported in __all__:
+        cls = globals().get(exported)
+        if isinstance(cls, type) and getattr(cls, "name", None) == name and hasattr(cls, "from_spec"):
+            return cls
+    return None

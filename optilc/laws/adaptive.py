@@ -79,6 +79,13 @@ class RobotInTrial:
     The model terms ``M, C, G, Y`` are those of the *design* arm (what the controller knows);
     the trial integrates whichever arm the loop holds (an "actual" arm differs).
 
+    The term sees the plant state (joint angles and rates as encoders and their differentiation
+    give them) without measurement noise: noise enters the error ``e`` of z, not the model terms
+    or ``e'``.
+
+    Two terms of the same law object on the same arm, PD corner and sample time are equal, so a
+    loop compiles their trial once (its cache is keyed by the term).
+
     Attributes
     ----------
     arm : PlanarManipulator
@@ -94,6 +101,15 @@ class RobotInTrial:
     law: RobotLaw
     a: float
     dt: float
+
+    def _key(self) -> tuple:
+        return id(self.arm), id(self.law), self.a, self.dt
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, RobotInTrial) and self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
     @property
     def states(self) -> int:

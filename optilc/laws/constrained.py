@@ -16,7 +16,7 @@ Total input through the closed loop
 -----------------------------------
 The bound "total" is on the controller output of the *next* trial, ``u = u_ff + u_fb`` (what
 ``TrialRecord.u`` holds), which the feedback changes as soon as u_ff changes. With the loop of
-:mod:`optilc.sim`, ``u_fb = K (r - y - n)`` and ``y = G (u + d) + v + (free response of x0)``, so
+:mod:`optilc.simulation.loop`, ``u_fb = K (r - y - n)`` and ``y = G (u + d) + v + (free response of x0)``, so
 
     u = u_ff + K (r - n - v - G d - y_x0) - K G u
       = (I + K G)^{-1} u_ff + (I + K G)^{-1} K (r - n - v - G d - y_x0).

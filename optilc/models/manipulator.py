@@ -118,7 +118,7 @@ class PlanarManipulator:
     Notes
     -----
     ``q = 0`` is the arm stretched along +x. Instances are immutable. Methods take and return
-    numpy arrays, or CasADi expressions when given CasADi symbols (used by :mod:`optilc.simulation.robot`).
+    numpy arrays, or CasADi expressions when given CasADi symbols (the loop step of :class:`ManipulatorPlant` and the robot laws' in-trial dynamics).
     """
 
     def __init__(self, *, masses, lengths, com=None, inertia=None, rotor_inertia=None, friction=None,

@@ -86,24 +86,24 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         Trials on plants drawn from the uncertainty set (seeded).
     noise : NoiseStudy, MonteCarloStudy or None
         Monte Carlo batch against the predicted stationary covariance (a MonteCarloStudy of
-        :mod:`optilc.monte_carlo` also covers trial-varying disturbances and variance profiles).
+        :mod:`optilc.studies.monte_carlo` also covers trial-varying disturbances and variance profiles).
     delay_study : DelayStudy or None
-        Gain sweeps per assumed delay (:mod:`optilc.delay_study`).
+        Gain sweeps per assumed delay (:mod:`optilc.studies.delay`).
     identification : IdentificationStudy or None
-        Delay and Markov estimate from one excited trial (:mod:`optilc.trial_identification`).
+        Delay and Markov estimate from one excited trial (:mod:`optilc.studies.identification`).
     schemes : tuple of Scheme or None
         Comparison mode (``compare:``): every law's certificate and trials, primary first
-        (:mod:`optilc.comparison`); summary.json gets ``schemes`` keyed by law name.
+        (:mod:`optilc.studies.comparison`); summary.json gets ``schemes`` keyed by law name.
     gain_bounds : GainBounds or None
         Instantaneous-gain bounds along the design-model trials of a non-linear loop
-        (:func:`optilc.nonlinear.gain_bounds`).
+        (:func:`optilc.analysis.nonlinear_gains.gain_bounds`).
     robot : RobotStudy or None
         A robot design's trial energies and step-halving check (:mod:`optilc.studies.robot`): adds
         the robot sections and, in summary.json, the energy and joint-error series of every law
         and the keys ``arm``, ``task`` and ``integration``.
     trajectory_iterations : TrajectoryIterations or None
         The linear law's iteration linearised along those trials
-        (:func:`optilc.nonlinear.trajectory_iterations`).
+        (:func:`optilc.analysis.along_trials.trajectory_iterations`).
     """
     spec = design.spec
     date = date or _datetime.datetime.now(_datetime.timezone.utc).isoformat(timespec="seconds")

@@ -7,6 +7,7 @@ which hold one nested section.
 
 from __future__ import annotations
 
+import typing
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -14,36 +15,18 @@ from pydantic import Field
 
 from optilc.spec.fields import SpecModel
 from optilc.spec.learning import (
-    AilcBaselineSpec,
-    AilcSpec,
-    ConstrainedSpec,
-    FirSpec,
     InputRange,
     LearningSpec,
-    LiftedSpec,
-    NewtonSpec,
-    NormOptimalSpec,
     ParameterisedSpec,
-    PdIlcSpec,
-    PreviousFeedbackSpec,
-    PTypeSpec,
     QFilterOptions,
-    QFilterSpec,
-    RobustEtaSpec,
     TargetDesignSpec,
-    TargetSpec_,
 )
 from optilc.spec.plant import (
     ActuatorSpec,
     FeedbackModel,
-    ManipulatorModel,
-    OdeModel,
-    PdFeedbackSpec,
     PlantModel,
     PrefilterSpec,
-    StateSpaceModel,
     StribeckSpec,
-    TransferFunctionModel,
 )
 from optilc.spec.regressors import BoundsSpec, RangeSpec, _Regressor
 from optilc.spec.task import AnyTask, DisturbanceSpec, RobotTaskSpec, TaskSpec
@@ -51,8 +34,6 @@ from optilc.spec.verify import (
     DelayStudySpec,
     GeneralisationSpec,
     IdentificationSpec,
-    IntervalSet,
-    MultiplicativeSet,
     NoiseSpec,
     PublishedSpec,
     UncertaintySpec,
@@ -106,37 +87,40 @@ class DesignSpec(SpecModel):
 # Section map
 # ---------------------------------------------------------------------------------------------
 
-def _tag_models() -> dict[str, type[SpecModel]]:
-    """Discriminator value -> section model (``transfer_function`` -> TransferFunctionModel)."""
-    tags = {}
-    for model in (TransferFunctionModel, StateSpaceModel, OdeModel, PTypeSpec, PreviousFeedbackSpec, QFilterSpec,
-                  LiftedSpec, ParameterisedSpec, RobustEtaSpec, TargetSpec_, FirSpec, NormOptimalSpec,
-                  ConstrainedSpec, NewtonSpec, VertexSet, IntervalSet, MultiplicativeSet, ManipulatorModel, PdFeedbackSpec,
-                  PdIlcSpec, AilcSpec, AilcBaselineSpec):
-        key = "kind" if "kind" in model.model_fields else "law"
-        (value,) = model.model_fields[key].annotation.__args__
-        tags[value] = model
-    return tags
+def _members(annotation) -> list[type[SpecModel]]:
+    """The section models of a (possibly Optional, Annotated, tuple-of) discriminated union, in order."""
+    if isinstance(annotation, type) and issubclass(annotation, SpecModel):
+        return [annotation]
+    found = []
+    for argument in typing.get_args(annotation):
+        for model in _members(argument):
+            if model not in found:
+                found.append(model)
+    return found
 
 
+def _tag(model: type[SpecModel]) -> tuple[str, str]:
+    """``(discriminator key, value)`` of a section model: ``("kind", "ode")``, ``("law", "p_type")``."""
+    key = "kind" if "kind" in model.model_fields else "law"
+    (value,) = typing.get_args(model.model_fields[key].annotation)
+    return key, value
+
+
+#: Keys holding a discriminated union (``plants``: the vertices of an uncertainty set).
+_UNIONS = {"plant": PlantModel, "feedback": FeedbackModel, "actual": VerifySpec.model_fields["actual"].annotation,
+           "learning": LearningSpec, "target": ParameterisedSpec.model_fields["target"].annotation,
+           "uncertainty": UncertaintySpec, "plants": VertexSet.model_fields["plants"].annotation}
+#: Keys holding a discriminated union, with the discriminator key and its valid values, read off
+#: the unions themselves: a plant kind or a law added to its union needs no edit here.
+_UNION_KEYS = {key: (_tag(_members(union)[0])[0], [_tag(model)[1] for model in _members(union)])
+               for key, union in _UNIONS.items()}
 #: Discriminator values and the sections they select; pydantic puts the tag into error
 #: locations right after the key holding the union.
-_TAG_MODELS = _tag_models()
+_TAG_MODELS = {_tag(model)[1]: model for union in _UNIONS.values() for model in _members(union)}
 _TAG_MODELS.update({"signal_task": TaskSpec, "robot_task": RobotTaskSpec})
 _REGRESSOR_TAGS = {model.model_fields["kind"].annotation.__args__[0]: model
                    for model in _Regressor.__subclasses__()}
 _TAGS = set(_TAG_MODELS) | set(_REGRESSOR_TAGS) | {"signal", "signal_list", "number", "expression", "csv"}
-#: Keys holding a discriminated union, with the discriminator key and its valid values.
-_UNION_KEYS = {
-    "plant": ("kind", ["transfer_function", "state_space", "ode", "planar_manipulator"]),
-    "feedback": ("kind", ["transfer_function", "state_space", "pd"]),
-    "actual": ("kind", ["transfer_function", "state_space", "ode"]),
-    "learning": ("law", ["p_type", "previous_feedback", "q_filter", "lifted", "robust_eta", "target", "fir",
-                         "norm_optimal", "constrained", "parameterised", "newton", "pd_ilc", "ailc",
-                         "ailc_baseline"]),
-    "target": ("law", ["p_type", "previous_feedback", "q_filter", "lifted"]),
-    "uncertainty": ("kind", ["vertices", "interval", "multiplicative"]),
-}
 _SIGNAL_KEYS = {"reference", "output", "input"}
 #: Keys whose value is one nested section model.
 _SECTION_MODELS = {"task": TaskSpec, "friction": StribeckSpec, "disturbance": DisturbanceSpec, "verify": VerifySpec,
@@ -145,3 +129,6 @@ _SECTION_MODELS = {"task": TaskSpec, "friction": StribeckSpec, "disturbance": Di
                    "design": TargetDesignSpec, "u_ff": InputRange, "total": InputRange,
                    "delay_study": DelayStudySpec, "identification": IdentificationSpec,
                    "actuator": ActuatorSpec, "prefilter": PrefilterSpec}
+# Every section of verify (a study's section added to VerifySpec needs no edit here).
+_SECTION_MODELS.update({name: models[0] for name, field in VerifySpec.model_fields.items()
+                        if len(models := _members(field.annotation)) == 1 and name not in _SECTION_MODELS})

@@ -183,6 +183,8 @@ def _format_one(item: dict) -> str:
         key, valid = _UNION_KEYS.get(loc[-1], ("kind", sorted(_REGRESSOR_TAGS) if isinstance(loc[-1], int) else []))
         if len(loc) >= 2 and loc[-2] == "compare":  # compare: a list of learning sections
             key, valid = _UNION_KEYS["learning"]
+        if len(loc) >= 2 and loc[-2] == "plants" and isinstance(loc[-1], int):  # the vertices of a plant set
+            key, valid = _UNION_KEYS["plants"]
         got = ctx.get("tag")
         close = difflib.get_close_matches(str(got), valid, n=1) if got is not None else []
         hint = f"; did you mean {close[0]!r}?" if close else ""

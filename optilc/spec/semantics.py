@@ -181,6 +181,10 @@ def _check_robot(spec: DesignSpec) -> bool:
         if isinstance(gamma, tuple) and len(gamma) not in (1, 3, 3 * n):
             raise SpecError(f"expected 1, 3 or {3 * n} adaptation gains, got {len(gamma)}",
                             path=path.replace(".law", ".gamma"))
+    if spec.structure != "feedforward" or spec.prefilter is not None:
+        raise SpecError("a robot learns the feed-forward torque u_l (structure feedforward); the set-point "
+                        "pre-filter structure is for LTI loops", path="structure" if spec.structure != "feedforward"
+                        else "prefilter")
     _check_robot_plants(spec, n)
     _check_robot_studies(spec)
     return True

@@ -30,7 +30,7 @@ def _check_regressors(regressors: Sequence[Regressor]) -> list[Regressor]:
         raise SpecError("expected at least one regressor in the basis, got none")
     for i, regressor in enumerate(regressors):
         if not isinstance(regressor, Regressor):
-            raise SpecError(f"basis entry {i}: expected a regressor of optilc.basis, got "
+            raise SpecError(f"basis entry {i}: expected a regressor of optilc.models.basis, got "
                             f"{type(regressor).__name__} {regressor!r}")
     return regressors
 

@@ -279,7 +279,7 @@ class UserExpression(Regressor):
     """A column given as a safe expression of ``t`` (s), ``k`` (sample index) and the task
     variables, e.g. ``"mass * (1 - exp(-t/2))"``.
 
-    The text is checked with :func:`optilc.expr.parse` (a whitelist of operators, functions
+    The text is checked with :func:`optilc.spec.expressions.parse` (a whitelist of operators, functions
     and names; nothing is ever evaluated as Python). The task variables are only known in the
     context, so construction checks everything but the names of variables (syntax, operators,
     functions), and :meth:`columns` parses again with ``("t", "k", *context.variables)`` and
@@ -331,7 +331,7 @@ class UserExpression(Regressor):
 
 
 def _parse(text: str, variables: tuple[str, ...]):
-    """:func:`optilc.expr.parse` with the message prefixed by 'UserExpression' (no key path)."""
+    """:func:`optilc.spec.expressions.parse` with the message prefixed by 'UserExpression' (no key path)."""
     try:
         return parse(text, variables=variables)
     except SpecError as error:
@@ -342,7 +342,7 @@ def _free_names(text: str) -> tuple[str, ...]:
     """Names used in ``text`` other than t, k, functions and constants (callees excluded).
 
     ``ast.parse`` only builds a syntax tree (no code runs). Text that does not parse gives no
-    names; :func:`optilc.expr.parse` then reports the problem itself.
+    names; :func:`optilc.spec.expressions.parse` then reports the problem itself.
     """
     if len(text) > MAX_LENGTH:
         return ()
