@@ -241,7 +241,7 @@ class TwoDofLoop:
         na = 0 if self.actuator is None else nu
         ns = 0 if in_trial is None else in_trial.states
         x, xk, xa, s = kind.sym("x", p.nx), kind.sym("xk", nk), kind.sym("xa", na), kind.sym("s", ns)
-        u_ff, r, v, d, n = (kind.sym(s, m) for s, m in
+        u_ff, r, v, d, n = (kind.sym(label, m) for label, m in
                             (("u_ff", nu), ("r", ny), ("v", ny), ("d", nu), ("n", ny)))
         rates = self.needs_reference_rates(in_trial)
         r_rate, r_acc = (kind.sym("r_rate", ny if rates else 0), kind.sym("r_acc", ny if rates else 0))

@@ -13,5 +13,5 @@ __all__ = [
     "Assessment", "DelayCase", "DelayStudy", "GeneralisationResult", "IdentificationStudy", "MonteCarloStudy",
     "NoisePrediction", "NoiseStudy", "RobotEnergy", "RobotStudy", "Scheme", "assess", "compare_laws", "delay_study",
     "delay_study_of_design", "generalisation", "identification_study", "monte_carlo_study", "noise_study",
-    "predict_noise", "robot_study", "step_halving", "StepCheck", "trial_energies", "trials_to_reach"
+    "StepCheck", "predict_noise", "robot_study", "step_halving", "trial_energies", "trials_to_reach"
 ]
