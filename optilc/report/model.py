@@ -295,7 +295,7 @@ def _summary(design, certificate, runs, *, date: str, versions: dict) -> dict:
         "spec_sha256": spec.sha256,
         "spec_path": spec.source_path,
         "date": date,
-        "design": {"law": spec.learning.law, **({"implemented_as": design.law.name}
+        "design": {"law": spec.learning.law, "path": "learning", **({"implemented_as": design.law.name}
                                                  if design.law.name != spec.learning.law else {}),
                    **design.law.parameters(),
                    "certificate": _certificate_summary(certificate)},
