@@ -35,6 +35,9 @@ def _parser() -> argparse.ArgumentParser:
     design.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
     validate = commands.add_parser("validate", help="check a spec without designing")
     validate.add_argument("spec", metavar="SPEC.yaml")
+    for command in (design, validate):
+        command.add_argument("--allow-dir", metavar="DIR", action="append", default=[],
+                             help="a folder besides the spec's own that its CSV files may come from (repeatable)")
     return parser
 
 
@@ -68,7 +71,7 @@ def _validate(args) -> int:
     from optilc import design, spec
 
     loaded = spec.load(args.spec)
-    built = design.build(loaded)
+    built = design.build(loaded, allow_dirs=args.allow_dir)
     names = [built.law.name] + [law.name for law, _ in _compared_laws(built)]
     plant = built.loop.plant
     what = f"{plant.arm.n}-link arm, " if hasattr(plant, "arm") else ""
@@ -84,7 +87,7 @@ def _compared_laws(built) -> list:
     spec = built.spec
     return [design.law_of(learning, spec=spec, loop=built.loop, plant_set=built.plant_set, t=built.t,
                           reference=built.reference, variables=dict(getattr(spec.task, "variables", {})),
-                          disturbances=built.disturbances, path=f"compare[{index}]")
+                          disturbances=built.disturbances, files=built.files, path=f"compare[{index}]")
             for index, learning in enumerate(spec.compare or ())]
 
 
@@ -99,7 +102,7 @@ def _design(args) -> int:
     report.check_output(out_dir, force=args.force)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
-        built = design.build(loaded)
+        built = design.build(loaded, allow_dirs=args.allow_dir)
     for warning in caught:
         progress(f"warning: {warning.message}")
     problem = built.problem()
@@ -118,7 +121,7 @@ def _design(args) -> int:
         runs.append(report.model.Verification(label=label, history=history, assessment=assessment))
         progress(f"{label}: error 2-norm {history.error_norm[0]:.4g} -> {history.error_norm[-1]:.4g} "
                  f"over {built.trials} trials")
-    generalised = _generalisation(loaded, built, runs[0].history, progress)
+    generalised = _generalisation(loaded, built, runs[0].history, progress, allow_dirs=args.allow_dir)
     drawn = _drawn_plants(built, progress)
     noise = _noise_study(loaded, built, progress)
     delays = None
@@ -249,7 +252,7 @@ def _drawn_plants(built, progress) -> tuple:
     return histories
 
 
-def _generalisation(loaded, built, history, progress) -> tuple:
+def _generalisation(loaded, built, history, progress, *, allow_dirs=()) -> tuple:
     """The learned parameters applied to the tasks of verify.generalisation (parameterised laws)."""
     study = loaded.verify.generalisation
     if study is None:
@@ -257,7 +260,7 @@ def _generalisation(loaded, built, history, progress) -> tuple:
     from optilc.studies import generalisation
 
     results = generalisation(loaded, history.params[-1]["theta"], scales=study.scales or (),
-                            variables=study.variables)
+                            variables=study.variables, allow_dirs=allow_dirs)
     for result in results:
         progress(f"generalisation, {result.label}: error 2-norm {result.error_norm:.4g} "
                  f"(without feed-forward {result.baseline_error_norm:.4g})")

@@ -120,6 +120,7 @@ def test_a_law_in_laws_all_is_found_by_its_name(monkeypatch):
     """The builder finds a law by ``name`` among optilc.laws.__all__ (docs/architecture.md: three files)."""
     import optilc.laws
     from optilc.design.builder import build_law
+    from optilc.design.input_files import InputFiles
     from optilc.laws import PType
 
     class MyLaw(PType):
@@ -128,7 +129,7 @@ def test_a_law_in_laws_all_is_found_by_its_name(monkeypatch):
     monkeypatch.setattr(optilc.laws, "MyLaw", MyLaw, raising=False)
     monkeypatch.setattr(optilc.laws, "__all__", [*optilc.laws.__all__, "MyLaw"])
     section = type("Section", (), {"law": "my_law", "eta": 0.5, "delay": None})()
-    law = build_law(section, base_dir=REPO)
+    law = build_law(section, files=InputFiles(base_dir=REPO))
     assert isinstance(law, MyLaw) and law.eta == 0.5
 
 

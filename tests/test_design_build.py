@@ -201,15 +201,15 @@ def test_csv_column_index_out_of_range(tmp_path, column):
 
 
 def test_csv_with_an_unskipped_header(tmp_path):
-    with pytest.raises(SpecError, match=r"^task\.reference\.csv: expected numbers in r\.csv: could not convert "
-                                        r"string 'r'"):
+    with pytest.raises(SpecError, match=r"^task\.reference\.csv: expected numbers in r\.csv: line 1, column 0 is "
+                                        r"not a number \('r'\)$"):
         build_file(tmp_path, edit((REFERENCE, "{csv: r.csv}")), files={"r.csv": csv_lines(VALUES[1:], header="r")})
 
 
 def test_csv_with_a_non_numeric_entry(tmp_path):
     content = csv_lines(VALUES).replace(repr(float(VALUES[7])), "oops", 1)
-    with pytest.raises(SpecError, match=r"^task\.reference\.csv: expected numbers in r\.csv: could not convert "
-                                        r"string 'oops'"):
+    with pytest.raises(SpecError, match=r"^task\.reference\.csv: expected numbers in r\.csv: line 8, column 0 is "
+                                        r"not a number \('oops'\)$"):
         build_file(tmp_path, edit((REFERENCE, "{csv: r.csv}")), files={"r.csv": content})
 
 
@@ -450,7 +450,7 @@ def test_lifted_law_missing_csv(tmp_path):
 
 
 def test_lifted_law_non_numeric_csv(tmp_path):
-    with pytest.raises(SpecError, match=r"^learning\.A: cannot read a numeric matrix from A\.csv"):
+    with pytest.raises(SpecError, match=r"^learning\.A: expected numbers in A\.csv: line 2, column 0 is not a number"):
         build_file(tmp_path, edit((LAW, "{law: lifted, A: {csv: A.csv}}")), files={"A.csv": "1,2\nx,4\n"})
 
 

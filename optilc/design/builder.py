@@ -7,12 +7,11 @@ expression values) happens here, with the key path of the offending entry.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from optilc.design import plants, robot
 from optilc.design.built import Design
+from optilc.design.input_files import InputFiles
 from optilc.design.signals import _read_csv_matrix, signal_array
 from optilc.errors import SpecError
 from optilc.laws import LearningLaw, LiftedMatrix, PType
@@ -23,7 +22,8 @@ from optilc.spec.learning import ROBOT_LAWS
 __all__ = ["build", "build_law", "law_of", "synthesise_law"]
 
 
-def build(spec, *, variables: dict[str, float] | None = None, reference_scale: float = 1.0) -> Design:
+def build(spec, *, variables: dict[str, float] | None = None, reference_scale: float = 1.0,
+          allow_dirs=()) -> Design:
     """Build plants, loop, law and signals of a validated :class:`~optilc.spec.DesignSpec`.
 
     Parameters
@@ -33,6 +33,9 @@ def build(spec, *, variables: dict[str, float] | None = None, reference_scale: f
         Task-variable values replacing some of ``task.variables`` (generalisation studies).
     reference_scale : float
         Factor on the reference (generalisation studies; 1 for the design itself).
+    allow_dirs : sequence of path-like
+        Folders besides the spec's own that its CSV files may come from
+        (:class:`~optilc.design.input_files.InputFiles`; the CLI's ``--allow-dir``).
 
     Raises
     ------
@@ -43,7 +46,7 @@ def build(spec, *, variables: dict[str, float] | None = None, reference_scale: f
         if variables or reference_scale != 1.0:
             raise SpecError("generalisation studies are for parameterised laws, not robot designs",
                             path="verify.generalisation")
-        return robot.build(spec)
+        return robot.build(spec, allow_dirs=allow_dirs)
     dt = spec.dt
     values = {**spec.task.variables, **(variables or {})}
     unknown = set(variables or {}) - set(spec.task.variables)
@@ -77,15 +80,15 @@ def build(spec, *, variables: dict[str, float] | None = None, reference_scale: f
         actual_loop = loop.with_plant(actual)
     samples = spec.task.samples
     t = dt * np.arange(samples)
-    base = spec.base_dir
+    files = InputFiles.of(spec, allow_dirs)
     reference = reference_scale * signal_array(spec.task.reference, t=t, channels=plant.ny, path="task.reference",
-                                               base_dir=base)
+                                               files=files)
     disturbance = spec.task.disturbance
     disturbances = Disturbances(
         output=None if disturbance.output is None else signal_array(
-            disturbance.output, t=t, channels=plant.ny, path="task.disturbance.output", base_dir=base),
+            disturbance.output, t=t, channels=plant.ny, path="task.disturbance.output", files=files),
         input=None if disturbance.input is None else signal_array(
-            disturbance.input, t=t, channels=plant.nu, path="task.disturbance.input", base_dir=base),
+            disturbance.input, t=t, channels=plant.nu, path="task.disturbance.input", files=files),
         noise_std=spec.verify.noise.output_std, seed=spec.verify.noise.seed,
         output_varying_std=spec.verify.noise.output_disturbance_std,
         input_varying_std=spec.verify.noise.input_disturbance_std,
@@ -93,13 +96,14 @@ def build(spec, *, variables: dict[str, float] | None = None, reference_scale: f
     from optilc.design.plant_sets import build_plant_set
 
     plant_set = build_plant_set(spec, loop, variables=values)
-    law, synthesis = law_of(spec.learning, spec=spec, loop=loop, plant_set=plant_set, t=t, reference=reference,
+    law, synthesis = law_of(spec.learning, spec=spec, loop=loop, plant_set=plant_set, t=t, reference=reference, files=files,
                             variables=values, disturbances=disturbances)
     return Design(spec=spec, loop=loop, actual_loop=actual_loop, law=law, t=t, reference=reference,
-                  disturbances=disturbances, plant_set=plant_set, synthesis=synthesis)
+                  disturbances=disturbances, plant_set=plant_set, synthesis=synthesis, files=files)
 
 
 def law_of(learning, *, spec, loop: TwoDofLoop, plant_set, t: np.ndarray, reference: np.ndarray,
+           files: InputFiles | None = None,
            variables: dict[str, float], disturbances: Disturbances | None = None, path: str = "learning"):
     """The law of one learning section, synthesised or built, checked on the design loop.
 
@@ -128,7 +132,7 @@ def law_of(learning, *, spec, loop: TwoDofLoop, plant_set, t: np.ndarray, refere
                     raise
                 raise SpecError(error.message, path="learning") from None
         else:
-            law = build_law(learning, base_dir=spec.base_dir, t=t, dt=spec.dt, reference=reference,
+            law = build_law(learning, files=files or InputFiles.of(spec), t=t, dt=spec.dt, reference=reference,
                             variables=variables)
         _check_law(law, loop, samples, reference=reference, disturbances=disturbances)
     except SpecError as error:
@@ -230,7 +234,7 @@ def _check_law(law: LearningLaw, loop: TwoDofLoop, samples: int, *, reference: n
                SpecError(message, path="learning")) from None
 
 
-def build_law(learning, *, base_dir: Path, t: np.ndarray | None = None, dt: float | None = None,
+def build_law(learning, *, files: InputFiles, t: np.ndarray | None = None, dt: float | None = None,
               reference: np.ndarray | None = None, variables: dict[str, float] | None = None) -> LearningLaw:
     """The learning law a ``learning:`` section names.
 
@@ -238,13 +242,13 @@ def build_law(learning, *, base_dir: Path, t: np.ndarray | None = None, dt: floa
     parameterised law are built on (unused by the other laws).
     """
     if learning.law == "parameterised":
-        return _parameterised_law(learning, base_dir=base_dir, t=t, dt=dt, reference=reference,
+        return _parameterised_law(learning, files=files, t=t, dt=dt, reference=reference,
                                   variables=variables or {})
     if learning.law == "lifted":
         if isinstance(learning.A, tuple):
             A = np.asarray(learning.A, dtype=float)
         else:
-            A = _read_csv_matrix(learning.A, base_dir=base_dir, path="learning.A")
+            A = _read_csv_matrix(learning.A, files=files, path="learning.A")
         return LiftedMatrix(A=A, delay=learning.delay)
     import optilc.laws
 
@@ -254,12 +258,12 @@ def build_law(learning, *, base_dir: Path, t: np.ndarray | None = None, dt: floa
     return cls.from_spec(learning)
 
 
-def _parameterised_law(learning, *, base_dir, t, dt, reference, variables) -> LearningLaw:
+def _parameterised_law(learning, *, files, t, dt, reference, variables) -> LearningLaw:
     from optilc.laws.fit_bounds import FitBounds
     from optilc.laws.parameterised import Parameterised
     from optilc.models import basis
 
-    target = build_law(learning.target, base_dir=base_dir)
+    target = build_law(learning.target, files=files)
     regressors = tuple(_regressor(entry, path=f"learning.basis[{i}]") for i, entry in enumerate(learning.basis))
     context = basis.BasisContext(t=t, dt=dt, reference=reference[:, 0], variables=dict(variables))
     columns = 0

@@ -38,6 +38,8 @@ class Design:
         ``r'`` and ``r''`` of a joint motion (robot designs; None otherwise).
     trajectory : JointTrajectory or None
         The robot motion (waypoints, move and dwell times) the reference samples.
+    files : InputFiles or None
+        The folders the spec's files were read from (the spec's own and those the user allowed).
     """
 
     spec: object
@@ -52,6 +54,7 @@ class Design:
     reference_rate: np.ndarray | None = None
     reference_acceleration: np.ndarray | None = None
     trajectory: object | None = None
+    files: object | None = None
 
     @property
     def trials(self) -> int:

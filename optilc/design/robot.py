@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from optilc.design.built import Design
+from optilc.design.input_files import InputFiles
 from optilc.design.signals import signal_array
 from optilc.errors import SpecError
 from optilc.laws.adaptive import RobotLaw
@@ -52,7 +53,7 @@ def checked_law(section, *, arm_model: PlanarManipulator, path: str) -> RobotLaw
     return law
 
 
-def build(spec) -> Design:
+def build(spec, *, allow_dirs=()) -> Design:
     """The design of a validated robot spec: arm in its PD loop, motion, disturbance, law, actual arm, set.
 
     Raises
@@ -61,6 +62,7 @@ def build(spec) -> Design:
         With the key path, for values the schema cannot check (e.g. a disturbance expression
         that is not finite on the time grid).
     """
+    files = InputFiles.of(spec, allow_dirs)
     design_arm = arm(spec.plant, path="plant")
     task = spec.task
     trajectory = minimum_jerk(task.waypoints, task.move_times, task.dwell_times, dt=task.dt, path="task")
@@ -76,7 +78,7 @@ def build(spec) -> Design:
     torque = None
     if spec.plant.disturbance is not None:
         torque = signal_array(spec.plant.disturbance, t=trajectory.t, channels=design_arm.n,
-                              path="plant.disturbance", base_dir=spec.base_dir)
+                              path="plant.disturbance", files=files)
         if not np.all(np.isfinite(torque)):
             raise SpecError("expected finite torques on the whole motion, got NaN or inf", path="plant.disturbance")
     noise = spec.verify.noise
@@ -91,7 +93,7 @@ def build(spec) -> Design:
         checked_law(item, arm_model=design_arm, path=f"compare[{index}]")
     return Design(spec=spec, loop=loop, actual_loop=actual_loop, law=law, t=trajectory.t, reference=trajectory.q,
                   disturbances=disturbances, plant_set=arm_set(spec, loop), reference_rate=trajectory.qd,
-                  reference_acceleration=trajectory.qdd, trajectory=trajectory)
+                  reference_acceleration=trajectory.qdd, trajectory=trajectory, files=files)
 
 
 def arm_set(spec, loop: TwoDofLoop):

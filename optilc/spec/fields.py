@@ -184,7 +184,7 @@ class CsvSignal(SpecModel):
 
     csv: str
     column: Integer | str = 0
-    skip_header: Integer = 0
+    skip_header: Annotated[int, Field(ge=0, le=1_000_000), BeforeValidator(_integer)] = 0
 
 
 def _signal(value: Any) -> Any:

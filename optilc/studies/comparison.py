@@ -71,7 +71,7 @@ def compare_laws(built, *, primary_certificate, primary_history, progress=lambda
         path = f"compare[{index}]"
         law, synthesis = law_of(learning, spec=spec, loop=built.loop, plant_set=built.plant_set, t=built.t,
                                 reference=built.reference, variables=dict(getattr(spec.task, "variables", {})),
-                                disturbances=built.disturbances, path=path)
+                                disturbances=built.disturbances, files=built.files, path=path)
         certificate = certify(law, built.problem())
         history = built.run(law)
         progress(f"compare {learning.law}: error 2-norm {history.error_norm[0]:.4g} -> "

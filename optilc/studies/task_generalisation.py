@@ -48,7 +48,7 @@ class GeneralisationResult:
     baseline_error_norm: float
 
 
-def generalisation(spec, theta: np.ndarray, *, scales=(), variables: dict | None = None):
+def generalisation(spec, theta: np.ndarray, *, scales=(), variables: dict | None = None, allow_dirs=()):
     """Apply a learned theta to scaled references and to other task-variable values.
 
     Parameters
@@ -61,6 +61,8 @@ def generalisation(spec, theta: np.ndarray, *, scales=(), variables: dict | None
         Reference scale factors.
     variables : dict of str to float, optional
         Other task-variable values (one further case).
+    allow_dirs : sequence of path-like
+        Folders besides the spec's own that its files may come from (as for ``design.build``).
 
     Returns
     -------
@@ -72,7 +74,7 @@ def generalisation(spec, theta: np.ndarray, *, scales=(), variables: dict | None
         cases.append((f"task variables {text}", 1.0, dict(variables)))
     results = []
     for label, scale, values in cases:
-        built = design_module.build(spec, variables=values, reference_scale=scale)
+        built = design_module.build(spec, variables=values, reference_scale=scale, allow_dirs=allow_dirs)
         u_ff = (built.law.Psi @ theta)[:, None]
         kwargs = dict(output_disturbance=built.disturbances.output, input_disturbance=built.disturbances.input)
         trial = built.loop.simulate(u_ff, built.reference, **kwargs)
