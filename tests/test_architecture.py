@@ -205,6 +205,15 @@ def test_removed_names_and_modules_say_what_replaced_them():
         importlib.import_module("optilc.report.compare")
 
 
+def test_import_optilc_loads_no_heavy_library():
+    """DESIGN.md start-up: solvers, plotting, the schema and python-control load where they are used."""
+    heavy = ("osqp", "cvxpy", "matplotlib", "pydantic", "control", "jinja2", "scipy.sparse")
+    code = f"import sys, optilc, optilc.cli; print([m for m in {heavy!r} if m in sys.modules])"
+    result = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "[]"
+
+
 def test_deprecated_alias_of_a_missing_name_is_an_attribute_error():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+import optilc.laws
 from optilc.design import plants, robot
 from optilc.design.built import Design
 from optilc.design.input_files import InputFiles
@@ -17,7 +18,6 @@ from optilc.errors import SpecError
 from optilc.laws import LearningLaw, LiftedMatrix, PType
 from optilc.simulation.experiment import Disturbances
 from optilc.simulation.loop import TwoDofLoop
-from optilc.spec.learning import ROBOT_LAWS
 
 __all__ = ["build", "build_law", "law_of", "synthesise_law"]
 
@@ -120,7 +120,8 @@ def law_of(learning, *, spec, loop: TwoDofLoop, plant_set, t: np.ndarray, refere
         The law and its synthesis result (None for laws that are given, not synthesised).
     """
     samples = t.size
-    if learning.law in ROBOT_LAWS:
+    law_class = optilc.laws.law_class(learning.law)
+    if law_class is not None and issubclass(law_class, optilc.laws.RobotLaw):
         return robot.checked_law(learning, arm_model=loop.plant.arm, path=path), None
     try:
         synthesis = None
@@ -250,8 +251,6 @@ def build_law(learning, *, files: InputFiles, t: np.ndarray | None = None, dt: f
         else:
             A = _read_csv_matrix(learning.A, files=files, path="learning.A")
         return LiftedMatrix(A=A, delay=learning.delay)
-    import optilc.laws
-
     cls = optilc.laws.law_class(learning.law)
     if cls is None:
         raise SpecError(f"unknown law {learning.law!r}", path="learning.law")

@@ -9,8 +9,6 @@ from optilc.laws.adaptive import Ailc, AilcBaseline, PdIlc, RobotLaw
 from optilc.laws.base import LearningLaw, LinearLearning, Workspace
 from optilc.laws.constrained import ConstrainedNormOptimal
 from optilc.laws.fir import FirLaw
-from optilc.laws.fit_bounds import FitBounds
-from optilc.laws.least_squares import ConstrainedLeastSquares, FitResult
 from optilc.laws.lifted_matrix import LiftedMatrix
 from optilc.laws.newton import NewtonIlc
 from optilc.laws.norm_optimal import NormOptimal
@@ -21,6 +19,20 @@ from optilc.laws.q_filter import QFilter, ZeroPhaseLowPass
 __all__ = ["law_class", "Ailc", "AilcBaseline", "ConstrainedLeastSquares", "ConstrainedNormOptimal", "FirLaw", "FitBounds",
            "FitResult", "LearningLaw", "LiftedMatrix", "LinearLearning", "NewtonIlc", "NormOptimal", "PType",
            "Parameterised", "PdIlc", "PreviousFeedback", "QFilter", "RobotLaw", "Workspace", "ZeroPhaseLowPass"]
+
+
+#: Imported on first use (PEP 562): the constrained least squares of parameterised laws imports
+#: OSQP and scipy.sparse, which ``import optilc`` need not load (DESIGN.md, start-up).
+_LAZY = {"ConstrainedLeastSquares": "optilc.laws.least_squares", "FitResult": "optilc.laws.least_squares",
+         "FitBounds": "optilc.laws.fit_bounds"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        from importlib import import_module
+
+        return getattr(import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def law_class(name: str) -> type | None:

@@ -1,76 +1,83 @@
 """The design spec: YAML -> a validated, frozen :class:`DesignSpec` (schema by section, safe expressions,
-loading). It imports nothing else of optilc but its errors."""
+loading). It imports nothing else of optilc but its errors.
+
+The schema's names are imported on first use (PEP 562): the plant models import
+``optilc.spec.expressions`` without loading pydantic and the whole schema (DESIGN.md, start-up).
+"""
 
 from optilc.spec import expressions
-from optilc.spec.document import DesignSpec
-from optilc.spec.fields import CsvSignal, SpecModel
-from optilc.spec.learning import (
-    AilcBaselineSpec,
-    AilcSpec,
-    ConstrainedSpec,
-    ConstraintSpec,
-    FirSpec,
-    InputRange,
-    LiftedSpec,
-    NewtonSpec,
-    NormOptimalSpec,
-    ParameterisedSpec,
-    PdIlcSpec,
-    PreviousFeedbackSpec,
-    PTypeSpec,
-    QFilterOptions,
-    QFilterSpec,
-    RobustEtaSpec,
-    TargetDesignSpec,
-    TargetSpec_,
-)
-from optilc.spec.loading import load, loads
-from optilc.spec.plant import (
-    ActuatorSpec,
-    ManipulatorModel,
-    OdeModel,
-    PdFeedbackSpec,
-    PrefilterSpec,
-    StateSpaceModel,
-    StribeckSpec,
-    TransferFunctionModel,
-)
-from optilc.spec.regressors import (
-    BoundsSpec,
-    BSplineRegressor,
-    ConstantRegressor,
-    ExponentialRegressor,
-    ExpressionRegressor,
-    FilterRegressorSpec,
-    FourierRegressor,
-    GaussianRegressor,
-    PolynomialRegressor,
-    PowerExponentialRegressor,
-    RangeSpec,
-    ReferenceRegressor,
-)
-from optilc.spec.task import DisturbanceSpec, RobotTaskSpec, TaskSpec
-from optilc.spec.verify import (
-    DelayStudySpec,
-    GeneralisationSpec,
-    IdentificationSpec,
-    IntervalSet,
-    MultiplicativeSet,
-    NoiseSpec,
-    PublishedSpec,
-    VerifySpec,
-    VertexSet,
-)
 
-__all__ = ["expressions", 
-    "ActuatorSpec", "AilcBaselineSpec", "AilcSpec", "BSplineRegressor", "BoundsSpec", "ConstantRegressor",
-    "ConstrainedSpec", "ConstraintSpec", "CsvSignal", "DelayStudySpec", "DesignSpec", "DisturbanceSpec",
-    "ExponentialRegressor", "ExpressionRegressor", "FilterRegressorSpec", "FirSpec", "FourierRegressor",
-    "GaussianRegressor", "GeneralisationSpec", "IdentificationSpec", "InputRange", "IntervalSet", "LiftedSpec",
-    "ManipulatorModel", "MultiplicativeSet", "NewtonSpec", "NoiseSpec", "NormOptimalSpec", "OdeModel",
-    "PTypeSpec", "ParameterisedSpec", "PdFeedbackSpec", "PdIlcSpec", "PolynomialRegressor",
-    "PowerExponentialRegressor", "PrefilterSpec", "PreviousFeedbackSpec", "PublishedSpec", "QFilterOptions",
-    "QFilterSpec", "RangeSpec", "ReferenceRegressor", "RobotTaskSpec", "RobustEtaSpec", "SpecModel",
-    "StateSpaceModel", "StribeckSpec", "TargetDesignSpec", "TargetSpec_", "TaskSpec", "TransferFunctionModel",
-    "VerifySpec", "VertexSet", "load", "loads"
-]
+#: Public name -> the module of optilc.spec that defines it.
+_EXPORTS = {
+    "ActuatorSpec": "plant",
+    "ManipulatorModel": "plant",
+    "OdeModel": "plant",
+    "PdFeedbackSpec": "plant",
+    "PrefilterSpec": "plant",
+    "StateSpaceModel": "plant",
+    "StribeckSpec": "plant",
+    "TransferFunctionModel": "plant",
+    "AilcBaselineSpec": "learning",
+    "AilcSpec": "learning",
+    "ConstrainedSpec": "learning",
+    "ConstraintSpec": "learning",
+    "FirSpec": "learning",
+    "InputRange": "learning",
+    "LiftedSpec": "learning",
+    "NewtonSpec": "learning",
+    "NormOptimalSpec": "learning",
+    "PTypeSpec": "learning",
+    "ParameterisedSpec": "learning",
+    "PdIlcSpec": "learning",
+    "PreviousFeedbackSpec": "learning",
+    "QFilterOptions": "learning",
+    "QFilterSpec": "learning",
+    "RobustEtaSpec": "learning",
+    "TargetDesignSpec": "learning",
+    "TargetSpec_": "learning",
+    "BSplineRegressor": "regressors",
+    "BoundsSpec": "regressors",
+    "ConstantRegressor": "regressors",
+    "ExponentialRegressor": "regressors",
+    "ExpressionRegressor": "regressors",
+    "FilterRegressorSpec": "regressors",
+    "FourierRegressor": "regressors",
+    "GaussianRegressor": "regressors",
+    "PolynomialRegressor": "regressors",
+    "PowerExponentialRegressor": "regressors",
+    "RangeSpec": "regressors",
+    "ReferenceRegressor": "regressors",
+    "CsvSignal": "fields",
+    "SpecModel": "fields",
+    "DelayStudySpec": "verify",
+    "GeneralisationSpec": "verify",
+    "IdentificationSpec": "verify",
+    "IntervalSet": "verify",
+    "MultiplicativeSet": "verify",
+    "NoiseSpec": "verify",
+    "PublishedSpec": "verify",
+    "VerifySpec": "verify",
+    "VertexSet": "verify",
+    "DesignSpec": "document",
+    "DisturbanceSpec": "task",
+    "RobotTaskSpec": "task",
+    "TaskSpec": "task",
+    "load": "loading",
+    "loads": "loading",
+}
+
+__all__ = ["expressions", *sorted(_EXPORTS)]
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        from importlib import import_module
+
+        value = getattr(import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + __all__)
