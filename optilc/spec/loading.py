@@ -7,8 +7,8 @@ key path, what was expected and the value found, e.g.::
     plant.dt: expected a number > 0.0, got -1.0
     plant.nmu: unknown key; did you mean 'num'? (valid keys: kind, num, den, dt, domain, method)
 
-YAML with a duplicate key is refused; the checks across keys follow the schema
-(:mod:`optilc.spec.semantics`).
+YAML is read by :mod:`optilc.spec.safe_yaml` (no duplicate keys, bounded aliases and depth, text
+keys, numbers a float holds); the checks across keys follow the schema (:mod:`optilc.spec.semantics`).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from optilc.errors import SpecError
+from optilc.spec import safe_yaml
 from optilc.spec.document import (
     _REGRESSOR_TAGS,
     _SECTION_MODELS,
@@ -91,41 +92,8 @@ def loads(text: str, *, source_path: str = "<string>", sha256: str | None = None
     return spec
 
 
-class _UniqueKeyLoader:
-    """Build a yaml SafeLoader subclass that rejects duplicate keys (pyyaml keeps the last)."""
-
-    @staticmethod
-    def make():
-        import yaml
-
-        class Loader(yaml.SafeLoader):
-            pass
-
-        def construct_mapping(loader, node, deep=False):
-            seen = {}
-            for key_node, _ in node.value:
-                key = loader.construct_object(key_node, deep=deep)
-                if key in seen:
-                    raise yaml.constructor.ConstructorError(
-                        None, None, f"duplicate key {key!r} (first at line {seen[key] + 1})",
-                        key_node.start_mark)
-                seen[key] = key_node.start_mark.line
-            return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
-
-        Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, construct_mapping)
-        return Loader
-
-
 def _parse_yaml(text: str, source_path: str):
-    import yaml
-
-    try:
-        return yaml.load(text, Loader=_UniqueKeyLoader.make())  # noqa: S506 (SafeLoader subclass)
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(error, "problem", None) or str(error)
-        raise SpecError(f"{source_path}: invalid YAML{where}: {problem}") from None
+    return safe_yaml.parse(text, source_path)
 
 
 def _format_errors(error: ValidationError) -> str:
