@@ -1,13 +1,15 @@
 """Command line: ``optilc design SPEC.yaml`` and ``optilc validate SPEC.yaml``.
 
 Exit codes (DESIGN.md): 0 success; 2 a bad spec or a refused output directory (one paragraph,
-no traceback); 1 a design that cannot be made (infeasible, solver or simulation failure).
+no traceback); 1 a design that cannot be made (infeasible, solver or simulation failure);
+130 / 143 when Ctrl-C / SIGTERM ends the run (one line; a previous report stays as it was).
 The CLI only calls public functions, in the order of the data flow in DESIGN.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 import warnings
@@ -19,6 +21,8 @@ from optilc.errors import DimensionError, InfeasibleDesign, SolverFailure, SpecE
 __all__ = ["main"]
 
 EXIT_OK, EXIT_DESIGN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+#: Ctrl-C and SIGTERM: 128 + the signal number, as shells report them.
+EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -51,16 +55,38 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
+    previous = signal.getsignal(signal.SIGTERM)
+    try:
+        signal.signal(signal.SIGTERM, _terminate)
+    except ValueError:  # not the main thread (an embedding program): SIGTERM keeps its handler
+        previous = None
     try:
         if args.command == "validate":
             return _validate(args)
         return _design(args)
+    except KeyboardInterrupt:
+        _say("optilc: interrupted (Ctrl-C); no new report was written (a previous one is unchanged)")
+        return EXIT_INTERRUPTED
+    except Terminated:
+        _say("optilc: terminated (SIGTERM); no new report was written (a previous one is unchanged)")
+        return EXIT_TERMINATED
     except (SpecError, DimensionError) as error:
         _say(f"optilc: error: {error}")
         return EXIT_BAD_INPUT
     except (InfeasibleDesign, SolverFailure) as error:
         _say(f"optilc: the design cannot be made: {error}")
         return EXIT_DESIGN_FAILED
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived: unwinds like Ctrl-C, so the report writer restores the previous report."""
+
+
+def _terminate(signum, frame):
+    raise Terminated()
 
 
 def _say(message: str) -> None:

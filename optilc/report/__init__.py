@@ -15,7 +15,7 @@ from pathlib import Path
 from optilc.errors import SpecError
 from optilc.report.model import ReportModel, build
 
-__all__ = ["OUTPUT_FILES", "ReportModel", "build", "check_output", "write"]
+__all__ = ["OUTPUT_FILES", "OutputExists", "OutputNotWritable", "ReportModel", "build", "check_output", "write"]
 
 #: Files a design writes into its output directory.
 OUTPUT_FILES = ("report.html", "summary.json")
@@ -25,8 +25,21 @@ class OutputExists(SpecError):
     """The output directory already holds a report and ``--force`` was not given."""
 
 
+class OutputNotWritable(SpecError):
+    """The report could not be written into the output directory (found before any computing)."""
+
+
 def check_output(out_dir: str | Path, *, force: bool) -> None:
-    """Raise OutputExists if writing into ``out_dir`` would overwrite a report without force."""
+    """Refuse, before any computing, an output directory the report cannot be written into.
+
+    Raises
+    ------
+    OutputExists
+        ``out_dir`` is a file, or already holds a report and ``force`` is False.
+    OutputNotWritable
+        ``out_dir`` (or, when it does not exist yet, the nearest existing folder above it, where
+        it would be created) is not a writable folder.
+    """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputExists(f"expected a directory for the report, got an existing file: {out_dir}", path="--out")
@@ -34,6 +47,13 @@ def check_output(out_dir: str | Path, *, force: bool) -> None:
     if existing and not force:
         raise OutputExists(f"{out_dir} already holds {', '.join(existing)}; not overwritten (use --force to "
                            "replace it, or --out to choose another directory)", path="--out")
+    folder = out_dir.absolute()
+    while not folder.exists():
+        folder = folder.parent
+    if not folder.is_dir():
+        raise OutputNotWritable(f"cannot create {out_dir}: {folder} is a file, not a folder", path="--out")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise OutputNotWritable(f"cannot write the report into {out_dir}: {folder} is not writable", path="--out")
 
 
 def write(model: ReportModel, out_dir: str | Path, *, force: bool = False) -> list[Path]:
