@@ -98,23 +98,12 @@ def _validate(args) -> int:
 
     loaded = spec.load(args.spec)
     built = design.build(loaded, allow_dirs=args.allow_dir)
-    names = [built.law.name] + [law.name for law, _ in _compared_laws(built)]
+    names = [built.law.name] + [law.name for _, _, law, _ in design.compared_laws(built)]
     plant = built.loop.plant
     what = f"{plant.arm.n}-link arm, " if hasattr(plant, "arm") else ""
     _say(f"optilc: {args.spec} is a valid spec ({loaded.name}: {what}{', '.join(names)} learning, "
          f"{built.samples} samples, {loaded.verify.trials} trials)")
     return EXIT_OK
-
-
-def _compared_laws(built) -> list:
-    """(law, synthesis) of every ``compare`` entry, built on the design loop (errors at ``compare[i]``)."""
-    from optilc import design
-
-    spec = built.spec
-    return [design.law_of(learning, spec=spec, loop=built.loop, plant_set=built.plant_set, t=built.t,
-                          reference=built.reference, variables=dict(getattr(spec.task, "variables", {})),
-                          disturbances=built.disturbances, files=built.files, path=f"compare[{index}]")
-            for index, learning in enumerate(spec.compare or ())]
 
 
 def _design(args) -> int:

@@ -19,7 +19,7 @@ from optilc.laws import LearningLaw, LiftedMatrix, PType
 from optilc.simulation.experiment import Disturbances
 from optilc.simulation.loop import TwoDofLoop
 
-__all__ = ["build", "build_law", "law_of", "synthesise_law"]
+__all__ = ["build", "build_law", "compared_laws", "law_of", "synthesise_law"]
 
 
 def build(spec, *, variables: dict[str, float] | None = None, reference_scale: float = 1.0,
@@ -145,6 +145,23 @@ def law_of(learning, *, spec, loop: TwoDofLoop, plant_set, t: np.ndarray, refere
             raise SpecError(path + error.message[len("learning"):]) from None
         raise
     return law, synthesis
+
+
+def compared_laws(built) -> list[tuple[str, object, LearningLaw, object]]:
+    """``(path, section, law, synthesis)`` of every ``compare`` entry, built on the design loop.
+
+    Errors carry the entry's path (``compare[i]...``); ``validate`` and the comparison study both
+    build the compared laws here.
+    """
+    spec = built.spec
+    out = []
+    for index, learning in enumerate(spec.compare or ()):
+        path = f"compare[{index}]"
+        law, synthesis = law_of(learning, spec=spec, loop=built.loop, plant_set=built.plant_set, t=built.t,
+                                reference=built.reference, variables=dict(getattr(spec.task, "variables", {})),
+                                disturbances=built.disturbances, files=built.files, path=path)
+        out.append((path, learning, law, synthesis))
+    return out
 
 
 def _prefilter(spec):

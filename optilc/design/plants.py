@@ -10,10 +10,10 @@ from __future__ import annotations
 import re
 
 from optilc.errors import SpecError
-from optilc.models.linear import LinearPlant, coefficients
+from optilc.models.linear import LinearPlant
 from optilc.models.ode import OdePlant
 
-__all__ = ["build", "coefficients"]
+__all__ = ["build"]
 
 
 def build(model, *, dt: float, path: str, default_domain: str,

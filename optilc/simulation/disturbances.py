@@ -81,6 +81,15 @@ class Disturbances:
     input_varying_std: float = 0.0
     varying_pole: float = 0.0
 
+    @property
+    def varies_per_trial(self) -> bool:
+        """True when a trial draws new signals (measurement noise or trial-varying disturbances)."""
+        return max(self.noise_std, self.output_varying_std, self.input_varying_std) > 0
+
+    def repetitive(self) -> Disturbances:
+        """The repetitive part only: the same disturbances without noise or trial-varying parts."""
+        return Disturbances(output=self.output, input=self.input)
+
     def trial_signals(self, rng, samples: int, ny: int, nu: int):
         """(noise, output disturbance, input disturbance) of one trial; None where zero.
 

@@ -94,19 +94,16 @@ def _assess_on_design_model(history, law, problem) -> Assessment:
     trial-varying disturbances (taken to be the problem's own) is its own prediction: the
     second run would repeat it exactly, so it is not made.
     """
-    from optilc.simulation.experiment import Disturbances, run
+    from optilc.simulation.experiment import run
 
     if problem.reference is None:
         raise SpecError(f"assessing {law.name} learning needs the task's reference in the LearningProblem",
                         path="task.reference")
-    deterministic = problem.disturbances is None or max(
-        problem.disturbances.noise_std, problem.disturbances.output_varying_std,
-        problem.disturbances.input_varying_std) == 0
+    deterministic = problem.disturbances is None or not problem.disturbances.varies_per_trial
     if not history.actual and deterministic:
         # The same law on the same noise-free design loop: a second run would repeat these trials exactly.
         return _assessment(history, history.error_norm, float("nan"))
-    quiet = None if problem.disturbances is None else Disturbances(output=problem.disturbances.output,
-                                                                   input=problem.disturbances.input)
+    quiet = None if problem.disturbances is None else problem.disturbances.repetitive()
     model = run(problem.loop, law, reference=problem.reference, trials=len(history.trials) - 1, disturbances=quiet,
                 reference_rate=problem.reference_rate, reference_acceleration=problem.reference_acceleration)
     return _assessment(history, model.error_norm, float("nan"))

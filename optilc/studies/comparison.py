@@ -62,16 +62,12 @@ def compare_laws(built, *, primary_certificate, primary_history, progress=lambda
         The primary law first, then the ``compare`` entries in order.
     """
     from optilc.analysis.certificate import certify
-    from optilc.design.builder import law_of
+    from optilc.design.builder import compared_laws
 
     spec = built.spec
     schemes = [Scheme(name=spec.learning.law, path="learning", law=built.law, certificate=primary_certificate,
                       history=primary_history, synthesis=built.synthesis)]
-    for index, learning in enumerate(spec.compare or ()):
-        path = f"compare[{index}]"
-        law, synthesis = law_of(learning, spec=spec, loop=built.loop, plant_set=built.plant_set, t=built.t,
-                                reference=built.reference, variables=dict(getattr(spec.task, "variables", {})),
-                                disturbances=built.disturbances, files=built.files, path=path)
+    for path, learning, law, synthesis in compared_laws(built):
         certificate = certify(law, built.problem())
         history = built.run(law)
         progress(f"compare {learning.law}: error 2-norm {history.error_norm[0]:.4g} -> "

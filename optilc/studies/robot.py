@@ -19,8 +19,6 @@ from functools import lru_cache
 
 import numpy as np
 
-from optilc.simulation.disturbances import Disturbances
-
 __all__ = ["STEP_TOLERANCE", "RobotEnergy", "RobotStudy", "StepCheck", "ideal_learning_input", "robot_study", "step_halving",
            "trial_energies"]
 
@@ -146,15 +144,14 @@ def step_halving(built, law, history) -> StepCheck:
     design has none, the last trial's own q is the coarse one.
     """
     loop, problem = built.loop, built.problem()
-    quiet = Disturbances(output=built.disturbances.output, input=built.disturbances.input)
+    quiet = built.disturbances.repetitive()
     in_trial = law.in_trial(problem)
     last = history.trials[-1]
     state = history.params[-1]["theta_hat"] if law.adaptive else np.zeros(0)
     signals = {"output_disturbance": quiet.output, "input_disturbance": quiet.input,
                "reference_rate": built.reference_rate, "reference_acceleration": built.reference_acceleration,
                "in_trial": in_trial, "in_trial_state": state}
-    noisy = built.disturbances
-    if max(noisy.noise_std, noisy.output_varying_std, noisy.input_varying_std) == 0:
+    if not built.disturbances.varies_per_trial:
         coarse = last.y
     else:
         coarse = loop.simulate(last.u_ff, built.reference, **signals).y
