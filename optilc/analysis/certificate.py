@@ -6,15 +6,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from optilc.analysis.blas_threads import blas_threads
+from optilc.analysis.gain_ranges import GainRanges, scalar_gain_ranges
 from optilc.analysis.lifted_iteration import (
     Convergence,
     EtaRange,
-    _asymptotic_range,
     _law_convergence,
     condition_number,
     convergence,
     deadbeat_gain,
-    eta_range,
     expand_gain,
     frequency_condition,
     long_trial_convergence,
@@ -126,7 +126,9 @@ class Certificate:
     first_markov : (ny, nu) ndarray
         ``h_d``, the diagonal block of the lifted H.
     eta_range_asymptotic, eta_range_monotone : EtaRange or None
-        Scalar gains ``A = eta I`` with ``rho < 1`` / ``||.||_2 < 1`` (square plants).
+        Scalar gains ``A = eta I`` with ``rho < 1`` / ``||.||_2 < 1``; computed only for a
+        law with a scalar gain eta on a square model (:mod:`optilc.analysis.gain_ranges`),
+        None when not computed.
     deadbeat_gain : float, (nu, ny) ndarray or None
         ``h_d^{-1}``, when ``h_d`` is invertible.
     condition_number : float
@@ -137,6 +139,8 @@ class Certificate:
         How many plants the certificate covers.
     statement : str
         What is proven, in words.
+    eta_range_not_computed : str or None
+        Why an eta range that is None was not computed (None when both were).
     """
 
     law: str
@@ -156,6 +160,7 @@ class Certificate:
     per_plant: tuple = ()
     set_description: str | None = None
     nominal: Convergence | None = None
+    eta_range_not_computed: str | None = None
 
     @property
     def spectral_radius(self) -> float:
@@ -184,7 +189,19 @@ def certify(law, problem, *, plant_set=None) -> Certificate:
     Returns
     -------
     Certificate
+
+    Notes
+    -----
+    The dense algebra (eigenvalues, SVDs, transient peak, eta ranges) runs with one BLAS
+    thread for lifted matrices up to :data:`optilc.analysis.blas_threads.SINGLE_THREAD_LIMIT`
+    (:func:`optilc.analysis.blas_threads.blas_threads`); the eta ranges are computed only for
+    a law with a scalar gain (:mod:`optilc.analysis.gain_ranges`).
     """
+    with blas_threads(problem.samples * max(problem.ny, problem.nu)):
+        return _certify(law, problem, plant_set)
+
+
+def _certify(law, problem, plant_set) -> Certificate:
     if getattr(law, "energy_certificate", False):
         return _energy_certificate(law, problem, plant_set)
     if getattr(law, "nonlinear", False):
@@ -223,7 +240,9 @@ def _energy_certificate(law, problem, plant_set) -> Certificate:
     return Certificate(law=law.name, convergence=result, delay=0, relative_degree=0, window=problem.samples,
                        first_markov=np.full((n, n), np.nan), eta_range_asymptotic=None, eta_range_monotone=None,
                        deadbeat_gain=None, condition_number=float("nan"),
-                       robust=None if plant_set is None else False, plants=1, statement=statement)
+                       robust=None if plant_set is None else False, plants=1, statement=statement,
+                       eta_range_not_computed=f"{law.name} is a robot law with no lifted model and no scalar gain "
+                                              "eta to range")
 
 
 def _newton_certificate(law, problem) -> Certificate:
@@ -246,7 +265,7 @@ def _newton_certificate(law, problem) -> Certificate:
                          max_singular_value=sigma,
                          transient_peak=1.0 if np.isfinite(sigma) and sigma < 1 else float("nan"),
                          domain="error", method="local Jacobian (Newton)")
-    return _single_plant_certificate(law, lifted, result, local.statement, eta_ranges=(None, None),
+    return _single_plant_certificate(law, lifted, result, local.statement, eta_ranges=scalar_gain_ranges(law, lifted),
                                      deadbeat=None, condition=local.condition_number)
 
 
@@ -307,13 +326,13 @@ def _certify_set(law, problem, nominal: Certificate, plant_set) -> Certificate:
 
 
 def _single_plant_certificate(law, lifted: LiftedSystem, result: Convergence, statement: str, *,
-                              eta_ranges: tuple, deadbeat, condition: float, **extra) -> Certificate:
+                              eta_ranges: GainRanges, deadbeat, condition: float, **extra) -> Certificate:
     """A design-model-only Certificate; the fields derived from ``lifted`` are filled here."""
     return Certificate(
         law=law.name, convergence=result, delay=lifted.delay, relative_degree=lifted.relative_degree,
-        window=lifted.samples, first_markov=lifted.first_markov, eta_range_asymptotic=eta_ranges[0],
-        eta_range_monotone=eta_ranges[1], deadbeat_gain=deadbeat, condition_number=condition, robust=None,
-        plants=1, statement=statement, **extra)
+        window=lifted.samples, first_markov=lifted.first_markov, eta_range_asymptotic=eta_ranges.asymptotic,
+        eta_range_monotone=eta_ranges.monotone, deadbeat_gain=deadbeat, condition_number=condition, robust=None,
+        plants=1, statement=statement, eta_range_not_computed=eta_ranges.not_computed, **extra)
 
 
 def _fir_long_certificate(law, lifted: LiftedSystem) -> Certificate:
@@ -325,8 +344,8 @@ def _fir_long_certificate(law, lifted: LiftedSystem) -> Certificate:
                    "eigenvalues or singular values were computed. No plant-model mismatch is covered by this "
                    "certificate.")
     return _single_plant_certificate(
-        law, lifted, result, statement, eta_ranges=(_asymptotic_range(np.linalg.eigvals(lifted.first_markov)), None),
-        deadbeat=None, condition=float("nan"))
+        law, lifted, result, statement, eta_ranges=scalar_gain_ranges(law, lifted), deadbeat=None,
+        condition=float("nan"))
 
 
 def _certify_one(law, problem) -> Certificate:
@@ -336,7 +355,6 @@ def _certify_one(law, problem) -> Certificate:
             return _fir_long_certificate(law, lifted)
     linear = law.linear_model(problem)
     lifted = linear.lifted
-    square = lifted.ny == lifted.nu
     try:
         deadbeat = deadbeat_gain(lifted)
     except SpecError:
@@ -347,13 +365,8 @@ def _certify_one(law, problem) -> Certificate:
         return _long_certificate(law, linear, deadbeat)
     result = convergence(lifted, linear.A, Q=linear.Q)
     return _single_plant_certificate(law, lifted, result, _statement(result, lifted),
-                                     eta_ranges=_eta_ranges(lifted) if square else (None, None),
+                                     eta_ranges=scalar_gain_ranges(law, lifted),
                                      deadbeat=deadbeat, condition=condition_number(lifted))
-
-
-def _eta_ranges(lifted: LiftedSystem) -> tuple:
-    """(asymptotic, monotone) admissible scalar gains of a square lifted model."""
-    return eta_range(lifted), eta_range(lifted, criterion="singular_value")
 
 
 def _parameterised_certificate(law, problem, linear, deadbeat) -> Certificate:
@@ -374,7 +387,7 @@ def _parameterised_certificate(law, problem, linear, deadbeat) -> Certificate:
         "Bounds on theta, u_ff or its rate are not covered by this linear analysis. "
         "No plant-model mismatch is covered by this certificate.")
     return _single_plant_certificate(law, lifted, result, statement,
-                                     eta_ranges=_eta_ranges(lifted) if lifted.ny == lifted.nu else (None, None),
+                                     eta_ranges=scalar_gain_ranges(law, lifted),
                                      deadbeat=deadbeat, condition=condition_number(lifted),
                                      parameter_iteration=iteration)
 
@@ -388,10 +401,9 @@ def _long_certificate(law, linear, deadbeat) -> Certificate:
             "exist so far only for per-sample gains (p_type): shorten the task or use p_type",
             path="task.samples")
     result = long_trial_convergence(lifted, linear.A)
-    square = lifted.ny == lifted.nu
-    asymptotic = _asymptotic_range(np.linalg.eigvals(lifted.first_markov)) if square else None
-    return _single_plant_certificate(law, lifted, result, _statement(result, lifted), eta_ranges=(asymptotic, None),
-                                     deadbeat=deadbeat, condition=float("nan"))
+    return _single_plant_certificate(law, lifted, result, _statement(result, lifted),
+                                     eta_ranges=scalar_gain_ranges(law, lifted), deadbeat=deadbeat,
+                                     condition=float("nan"))
 
 
 def _statement(result: Convergence, lifted: LiftedSystem) -> str:

@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from optilc.analysis.blas_threads import blas_threads
 from optilc.errors import DimensionError, SpecError
 from optilc.models import lifted as lifted_model  # DENSE_LIMIT read at call time (tests lower it)
 from optilc.models.lifted import LiftedSystem, is_long
@@ -165,14 +166,15 @@ def convergence(H, A, *, Q=None, block: tuple[int, int] | None = None) -> Conver
             raise DimensionError(f"Q: expected shape {(H.shape[1], H.shape[1])}, got {Q.shape}")
         M = Q @ (np.eye(H.shape[1]) - A_full @ H)
         domain, size = "input", nu
-    eigenvalues = block_triangular_eigenvalues(M, size)
-    sigma = float(np.linalg.norm(M, 2))
-    if sigma < 1:
-        peak = 1.0  # ||M^k|| <= ||M||^k < 1 for k >= 1
-    elif M.shape[0] <= TRANSIENT_LIMIT:
-        peak = transient_peak(M)
-    else:
-        peak = float("nan")
+    with blas_threads(M.shape[0]):  # eigenvalues, one SVD and up to 200 more: small dense algebra
+        eigenvalues = block_triangular_eigenvalues(M, size)
+        sigma = float(np.linalg.norm(M, 2))
+        if sigma < 1:
+            peak = 1.0  # ||M^k|| <= ||M||^k < 1 for k >= 1
+        elif M.shape[0] <= TRANSIENT_LIMIT:
+            peak = transient_peak(M)
+        else:
+            peak = float("nan")
     return Convergence(
         iteration_matrix=M,
         eigenvalues=eigenvalues,
@@ -309,18 +311,22 @@ def eta_range(lifted: LiftedSystem | np.ndarray, *, criterion: str = "spectral_r
     Asymptotic: each eigenvalue ``lambda`` of H needs ``|1 - eta lambda| < 1``, i.e. eta
     between 0 and ``2 Re(lambda) / |lambda|^2``; the range is the intersection over all
     eigenvalues, computed from the numerical spectrum so it is right for non-triangular H
-    (assumed delay longer than the true one). Monotone: ``||I - eta H||_2`` is convex in eta
-    and equals 1 at eta = 0, so its sublevel set is an interval with 0 at one end, found by
-    a scalar minimisation and a bracketed root search.
+    (assumed delay longer than the true one). Monotone: ``||I - eta H||_2 < 1`` holds exactly
+    when ``eta H'H < H + H'`` (for eta > 0; the mirror image for eta < 0), so the far end is
+    ``1 / lambda_max(H'H, H + H')``, one generalised eigenvalue (:func:`_monotone_range`). The
+    bracketed search of optilc 0.2 (about 100 dense SVDs) agrees with it to 1e-10 relative
+    or better (tests/test_analysis.py). Both run with one BLAS thread
+    (:func:`optilc.analysis.blas_threads.blas_threads`).
     """
     H = lifted.H if isinstance(lifted, LiftedSystem) else np.asarray(lifted, dtype=float)
     if H.ndim != 2 or H.shape[0] != H.shape[1]:
         raise DimensionError(f"eta_range needs a square lifted matrix, got shape {H.shape}")
-    if criterion == "spectral_radius":
-        size = lifted.ny if isinstance(lifted, LiftedSystem) else 1
-        return _asymptotic_range(block_triangular_eigenvalues(H, size))
-    if criterion == "singular_value":
-        return _monotone_range(H)
+    with blas_threads(H.shape[0]):
+        if criterion == "spectral_radius":
+            size = lifted.ny if isinstance(lifted, LiftedSystem) else 1
+            return _asymptotic_range(block_triangular_eigenvalues(H, size))
+        if criterion == "singular_value":
+            return _monotone_range(H)
     raise SpecError(
         f"criterion: expected one of 'spectral_radius', 'singular_value', got {criterion!r}"
     )
@@ -338,30 +344,44 @@ def _asymptotic_range(eigenvalues: np.ndarray) -> EtaRange:
 
 
 def _monotone_range(H: np.ndarray) -> EtaRange:
-    from scipy.optimize import brentq, minimize_scalar
+    """Scalar gains with ``||I - eta H||_2 < 1``, in closed form (no search over eta).
 
-    identity = np.eye(H.shape[0])
+    For a unit vector v, ``||(I - eta H) v||^2 = 1 - eta v'(H + H')v + eta^2 ||H v||^2``, so
 
-    def excess(eta: float) -> float:
-        return float(np.linalg.norm(identity - eta * H, 2)) - 1.0
+        ||I - eta H||_2 < 1   <=>   eta^2 H'H - eta S < 0,   S = H + H'   (eta != 0).
 
-    sigma = np.linalg.norm(H, 2)
-    if sigma == 0:
+    For eta > 0 this is ``eta H'H < S``: it needs S positive definite, and then holds exactly
+    for ``0 < eta < 1 / lambda_max(H'H, S)``, the largest eigenvalue of the symmetric-definite
+    pencil. With the Cholesky factor ``S = L L'`` that eigenvalue is ``||L^{-1} H'||_2^2``,
+    computed from H itself (H'H, whose condition is cond(H)^2, is never formed). For eta < 0
+    the same holds with -S; an indefinite S admits no gain (the derivative of the norm at
+    eta = 0 is then non-negative on both sides and the norm is convex in eta).
+
+    Cost: one symmetric eigenvalue decomposition of S, one Cholesky factor, one triangular
+    solve and one 2-norm, instead of the ~100 dense SVDs of a bracketed search.
+
+    S counts as definite when its eigenvalues all have one sign by more than
+    ``n * eps * ||S||_2`` (their rounding level); otherwise the range is empty.
+    """
+    from scipy.linalg import cholesky, eigvalsh, solve_triangular
+
+    n = H.shape[0]
+    symmetric = H + H.T
+    eigenvalues = eigvalsh(symmetric)
+    scale = float(np.max(np.abs(eigenvalues)))
+    tolerance = n * np.finfo(float).eps * scale
+    if scale == 0:
         return EtaRange(float("nan"), float("nan"))
-    bound = 4.0 / sigma
-    best = None
-    for side in (1.0, -1.0):
-        result = minimize_scalar(excess, bounds=sorted((0.0, side * bound)), method="bounded",
-                                 options={"xatol": 1e-12 * bound})
-        if result.fun < -1e-12 and (best is None or result.fun < best.fun):
-            best = result
-    if best is None:
+    if eigenvalues[0] > tolerance:
+        sign = 1.0
+    elif eigenvalues[-1] < -tolerance:
+        sign = -1.0
+    else:
         return EtaRange(float("nan"), float("nan"))
-    far = 2.0 * best.x
-    while excess(far) <= 0:
-        far *= 2.0
-    edge = brentq(excess, best.x, far, xtol=1e-14 * abs(far))
-    return EtaRange(0.0, float(edge)) if edge > 0 else EtaRange(float(edge), 0.0)
+    factor = cholesky(sign * symmetric, lower=True)
+    whitened = solve_triangular(factor, H.T, lower=True)  # L^{-1} H', ||.||_2^2 = lambda_max(H'H, S)
+    edge = sign / float(np.linalg.norm(whitened, 2)) ** 2
+    return EtaRange(0.0, edge) if sign > 0 else EtaRange(edge, 0.0)
 
 
 def deadbeat_gain(lifted: LiftedSystem) -> np.ndarray | float:
