@@ -22,7 +22,11 @@ structure: prefilter               # s = Q r + rho, u = K (s - y); the law learn
 prefilter: {alpha: 0.2, beta: 0.5, gain: auto, method: zoh}
 task:
   samples: 100                     # N = 100, t = 0 ... 4.95 s
-  reference: "1 - exp(-2*t)"       # a 1 m move with a 0.5 s time constant, r(0) = 0
+  # A 1 m move, critically damped with 0.5 s time constants: r(0) = 0 and r'(0) = 0. A reference
+  # that starts with a slope (1 - exp(-2 t)) asks for an input step at t = 0 that the loop can
+  # only follow by chattering: the FIR filter then inverts the sampling zero of T at z = -0.967
+  # and the set-point alternates sign every sample (designs/counterexample_prefilter_chatter.yaml).
+  reference: "1 - (1 + 2*t)*exp(-2*t)"
 # A non-causal FIR learning filter (20 taps before and after the current sample), designed on a
 # frequency grid for |1 - L T| as small as possible: T is low-pass with a small first Markov
 # parameter (h_1 = 0.11), for which a P-type gain converges only slowly or non-monotonically.

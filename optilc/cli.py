@@ -2,6 +2,7 @@
 
 Exit codes (DESIGN.md): 0 success; 2 a bad spec or a refused output directory (one paragraph,
 no traceback); 1 a design that cannot be made (infeasible, solver or simulation failure);
+3 with ``--strict`` when the design review's verdict is ``reject`` (report written);
 130 / 143 when Ctrl-C / SIGTERM ends the run (one line; a previous report stays as it was).
 The CLI only calls public functions, in the order of the data flow in DESIGN.md.
 """
@@ -21,6 +22,8 @@ from optilc.errors import DimensionError, InfeasibleDesign, SolverFailure, SpecE
 __all__ = ["main"]
 
 EXIT_OK, EXIT_DESIGN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+#: ``--strict``: the design was made but its review's verdict is ``reject``.
+EXIT_REJECTED = 3
 #: Ctrl-C and SIGTERM: 128 + the signal number, as shells report them.
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
 
@@ -37,6 +40,8 @@ def _parser() -> argparse.ArgumentParser:
     design.add_argument("--out", metavar="DIR", help="output directory (default reports/<spec name>/)")
     design.add_argument("--force", action="store_true", help="replace an existing report in DIR")
     design.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
+    design.add_argument("--strict", action="store_true",
+                        help="exit 3 when the design review's verdict is reject (the report is still written)")
     validate = commands.add_parser("validate", help="check a spec without designing")
     validate.add_argument("spec", metavar="SPEC.yaml")
     for command in (design, validate):
@@ -125,6 +130,8 @@ def _design(args) -> int:
         progress(f"synthesis: {_synthesis_line(built.synthesis)}")
     certificate = analysis.certify(built.law, problem, plant_set=built.plant_set)
     _certificate_progress(certificate, progress)
+    zeros = analysis.design_zeros(built.loop)
+    _zeros_progress(zeros, built.law.name, progress)
     runs, seconds = [], []
     loops = [("design model", None)] + ([("actual plant", built.actual_loop)] if built.actual_loop else [])
     for label, actual in loops:
@@ -158,12 +165,38 @@ def _design(args) -> int:
         schemes = studies.compare_laws(built, primary_certificate=certificate, primary_history=runs[0].history,
                                        progress=progress)
     robot = _robot_study(built, runs, schemes, trial_seconds=seconds[0] / (built.trials + 1), progress=progress)
+    review = studies.review_design(certificate, runs, drawn=drawn, zeros=zeros, actuator=built.loop.actuator,
+                                   noisy=_noisy(loaded, problem))
     model = report.build(built, certificate, runs, generalisation=generalised, drawn=drawn, noise=noise,
                          delay_study=delays, identification=identified, schemes=schemes, gain_bounds=bounds,
-                         trajectory_iterations=along, robot=robot)
+                         trajectory_iterations=along, robot=robot, review=review)
     written = report.write(model, out_dir, force=args.force)
     progress(f"wrote {', '.join(str(p) for p in written)} in {time.perf_counter() - started:.2f} s")
+    _say(_verdict_line(review))
+    if args.strict and review.verdict == "reject":
+        return EXIT_REJECTED
     return EXIT_OK
+
+
+def _verdict_line(review) -> str:
+    """``optilc: verdict: reject (input_chatter: ...; feedback_growth: ...)``, printed even with --quiet."""
+    deciding = "; ".join(f"{f.check} on the {f.model}: {f.message}" for f in review.deciding)
+    return f"optilc: verdict: {review.verdict}" + (f" ({deciding})" if deciding else " (every check passed)")
+
+
+def _noisy(loaded, problem) -> bool:
+    """True when the trials carry measurement noise or disturbances that change from trial to trial."""
+    noise = getattr(loaded.verify, "noise", None)
+    std = getattr(noise, "output_std", 0.0) if noise is not None else 0.0
+    return bool(std) or (problem.disturbances is not None and problem.disturbances.varies_per_trial)
+
+
+def _zeros_progress(zeros, law: str, progress) -> None:
+    """The zeros of the design map, before any trial runs (when one is near or outside the unit circle)."""
+    if zeros.computed and zeros.zeros.size and zeros.largest_magnitude >= 0.9:
+        listed = ", ".join(f"{z.real:.3g}" if abs(z.imag) < 1e-9 else f"{z.real:.3g}{z.imag:+.3g}j"
+                           for z in zeros.zeros[:4])
+        progress(f"zeros of the design map near or outside the unit circle: {listed} ({law} learning; see the review)")
 
 
 def _certificate_progress(certificate, progress) -> None:

@@ -160,6 +160,8 @@ def _context() -> dict:
             "spec_path": "designs/demo.toml",
             "libraries": {"numpy": "2.0.0", "scipy": "1.14.0"},
         },
+        "review": {"verdict": "warn", "word": "WARN", "meaning": "read the findings",
+                   "deciding": ["stall (design model): the error stalls at 0.1 of trial 0's"]},
         "summary_line": "Converges monotonically: rate 0.5082 per trial.",
         "sections": [
             {

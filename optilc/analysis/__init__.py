@@ -23,10 +23,12 @@ from optilc.analysis.newton import NewtonCertificate, newton_certificate
 from optilc.analysis.noise import NoiseCovariance, ar1_covariance, noise_covariance
 from optilc.analysis.nonlinear_gains import GainBounds, gain_bounds
 from optilc.analysis.prefilter import conditioning
+from optilc.analysis.zeros import DesignZeros, design_zeros
 from optilc.models.lifted import DENSE_LIMIT
 
 __all__ = [
-    "DENSE_LIMIT", "Certificate", "Convergence", "EtaRange", "GainBounds", "MarkovEstimate", "NewtonCertificate",
+    "DENSE_LIMIT", "Certificate", "Convergence", "DesignZeros", "EtaRange", "GainBounds", "MarkovEstimate",
+    "NewtonCertificate", "design_zeros",
     "NoiseCovariance", "ParameterIteration", "TrajectoryIterations", "ar1_covariance",
     "block_triangular_eigenvalues", "certify", "condition_number", "conditioning", "convergence",
     "convolution_regressor", "deadbeat_gain", "estimate_markov", "eta_range", "expand_gain", "fixed_point",

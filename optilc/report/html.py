@@ -21,7 +21,11 @@ every key below is required (a missing one raises :class:`jinja2.UndefinedError`
         "spec_path": str,
         "libraries": {name: version_str},    # shown in a collapsible <details>, in dict order
       },
-      "summary_line": str,                   # one-sentence verdict shown at the top
+      "review": None | {                     # the verdict box at the top (None: "not reviewed")
+        "verdict": "accept" | "warn" | "reject", "word": str, "meaning": str,
+        "deciding": [str],                   # the one or two findings that decide it
+      },
+      "summary_line": str,                   # what is proven and what the trials did
       "sections": [                          # shown in order, each linked from the contents
         {
           "id": str,                         # HTML anchor, unique in the page

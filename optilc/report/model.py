@@ -69,7 +69,7 @@ class Verification:
 def build(design, certificate, runs: list[Verification], *, date: str | None = None,
           generalisation: tuple = (), drawn: tuple = (), noise=None, delay_study=None,
           identification=None, schemes=None, gain_bounds=None, trajectory_iterations=None,
-          robot=None) -> ReportModel:
+          robot=None, review=None) -> ReportModel:
     """Assemble the report of one design.
 
     Parameters
@@ -104,6 +104,10 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
     trajectory_iterations : TrajectoryIterations or None
         The linear law's iteration linearised along those trials
         (:func:`optilc.analysis.along_trials.trajectory_iterations`).
+    review : Review or None
+        The design review (:func:`optilc.studies.review_design`): the verdict box at the top, the
+        findings section, and ``review`` in summary.json. None: the page says the design was not
+        reviewed and summary.json's ``review`` is null.
     """
     spec = design.spec
     date = date or _datetime.datetime.now(_datetime.timezone.utc).isoformat(timespec="seconds")
@@ -183,19 +187,45 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
                         f"over {len(nominal.trials) - 1} simulated trials the joint error 2-norm went from "
                         f"{nominal.error_norm[0]:.4g} to {nominal.error_norm[-1]:.4g} rad.")
     else:
-        verdict = ("converges" if certificate.convergence.asymptotic else "does not converge")
-        summary_line = (f"{certificate.law} learning {verdict} on the design model "
-                        f"(spectral radius {certificate.spectral_radius:.4g}, max singular value "
-                        f"{certificate.max_singular_value:.4g}); over {len(nominal.trials) - 1} simulated trials "
-                        f"the error 2-norm went from {nominal.error_norm[0]:.4g} to {nominal.error_norm[-1]:.4g}.")
+        summary_line = _summary_line(certificate, nominal, review)
+    from optilc.report.review_section import review_headline, review_section
+
+    summary["review"] = None if review is None else plain(review.summary())
+    if review is not None:
+        sections.insert(0, review_section(review))
     context = {
         "title": f"optilc design report: {spec.name}",
+        "review": None if review is None else review_headline(review),
         "header": {"optilc_version": __version__, "date": date, "spec_name": spec.name,
                    "spec_sha256": spec.sha256, "spec_path": spec.source_path, "libraries": versions},
         "summary_line": summary_line,
         "sections": sections,
     }
     return ReportModel(context=context, summary=summary)
+
+
+def _summary_line(certificate, history, review) -> str:
+    """The headline under the verdict: what is proven on which model, and what the trials did."""
+    nominal = certificate.nominal or certificate.convergence
+    proof = ("asymptotic convergence proven" if nominal.asymptotic else "NOT convergent")
+    parts = [f"{certificate.law} learning: on the design model spectral radius {nominal.spectral_radius:.4g}, "
+             f"||M||_2 {nominal.max_singular_value:.4g} ({proof}"
+             + ("; monotone" if nominal.monotone else "; monotone decrease not proven") + ")"]
+    if certificate.per_plant:
+        worst = certificate.convergence
+        parts.append(f"over the plant set (worst of {certificate.plants}) spectral radius {worst.spectral_radius:.4g}, "
+                     f"||M||_2 {worst.max_singular_value:.4g}")
+    trials = (f"over {len(history.trials) - 1} simulated trials on the design model the error 2-norm went from "
+              f"{history.error_norm[0]:.4g} to {history.error_norm[-1]:.4g}")
+    rate = None if review is None else next((f for f in review.findings if f.check == "observed_rate"
+                                              and f.model == "design model"), None)
+    if rate is not None and rate.value is not None:
+        trials += f" (observed rate {rate.value:.3g} per trial)"
+    stall = None if review is None else next((f for f in review.findings if f.check == "stall"
+                                               and f.model == "design model" and f.severity != "pass"), None)
+    if stall is not None:
+        trials += f", stalling at {stall.value:.3g} of trial 0"
+    return "; ".join(parts) + "; " + trials + "."
 
 
 def _add_robot(summary: dict, sections: list, design, history, schemes, robot, figures) -> None:
@@ -261,6 +291,7 @@ def _certificate_summary(certificate) -> dict:
         "first_markov": certificate.first_markov,
         "eta_range_asymptotic": _range(certificate.eta_range_asymptotic),
         "eta_range_monotone": _range(certificate.eta_range_monotone),
+        "eta_range_not_computed": certificate.eta_range_not_computed,
         "deadbeat_gain": certificate.deadbeat_gain,
         "condition_number": certificate.condition_number,
         "statement": certificate.statement,

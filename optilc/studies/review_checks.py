@@ -1,0 +1,401 @@
+"""The checks of the design review (:mod:`optilc.studies.design_review`), one function per check.
+
+Each returns :class:`~optilc.studies.design_review.Finding` objects; none simulates or solves.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from optilc.studies.review_signals import alternation, high_frequency_share, observed_rate, stall_point
+
+__all__ = ["Finding", "Thresholds", "chatter_findings", "convergence_findings", "feedback_findings", "growth_finding", "oscillation_findings",
+           "peak_findings", "rate_finding", "stall_finding", "zero_findings"]
+
+
+#: Laws that invert the design map (their input follows its zeros).
+INVERTING_LAWS = frozenset({"lifted", "norm_optimal", "constrained", "target", "fir", "newton", "parameterised"})
+#: SISO laws with one gain per sample, whose iteration I - H A has the eigenvalues 1 - lambda(H A).
+PER_SAMPLE_LAWS = frozenset({"p_type", "robust_eta"})
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """What the checks hold the design against (docs/review.md explains each).
+
+    Attributes
+    ----------
+    growth_warn, growth_fail : float
+        ``max_k ||e_k|| / ||e_0||`` above which the transient growth warns / fails.
+    rate_margin : float
+        Observed per-trial rate above the certified figure by more than this (absolute) warns.
+    stall_fraction : float
+        The error stalls when it stops falling (last ratio above ``stall_ratio``) above this
+        fraction of trial 0.
+    stall_ratio : float
+    chatter_share_warn, chatter_share_fail : float
+        Share of the learned or total input's energy above half the Nyquist frequency.
+    alternation_fail : float
+        Share of samples where the input's slope changes sign; with ``chatter_share_fail`` a fail.
+    feedback_growth_warn, feedback_growth_fail : float
+        Final feedback-input 2-norm over trial 0's.
+    peak_warn, peak_fail : float
+        Final plant-input peak over trial 0's.
+    limit_fraction : float
+        A peak within this fraction of an actuator limit counts as reaching it.
+    near_unit_circle : float
+        A zero with ``|z|`` at least this is near the unit circle.
+    """
+
+    growth_warn: float = 1.05
+    growth_fail: float = 10.0
+    rate_margin: float = 0.25
+    stall_fraction: float = 0.05
+    stall_ratio: float = 0.9
+    chatter_share_warn: float = 0.25
+    chatter_share_fail: float = 0.5
+    alternation_fail: float = 0.5
+    feedback_growth_warn: float = 2.0
+    feedback_growth_fail: float = 10.0
+    peak_warn: float = 3.0
+    peak_fail: float = 10.0
+    limit_fraction: float = 0.99
+    near_unit_circle: float = 0.9
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One check's result.
+
+    Attributes
+    ----------
+    check : str
+        ``convergence``, ``transient_growth``, ``observed_rate``, ``stall``, ``input_chatter``,
+        ``feedback_growth``, ``input_peak``, ``zeros`` or ``oscillatory_learning``.
+    severity : str
+        ``pass``, ``warn`` or ``fail``.
+    value : float or None
+        What was measured (None: not computed, and the message says why).
+    threshold : float or None
+        What it was held against.
+    model : str
+        The model the value belongs to (``design model``, ``actual plant``, ``plant set
+        (worst of 5)``, ``worst drawn plant``).
+    message : str
+        What it means, in one or two sentences, with advice where there is something to do.
+    """
+
+    check: str
+    severity: str
+    value: float | None
+    threshold: float | None
+    model: str
+    message: str
+
+
+def _finding(check, severity, value, threshold, model, message):
+    def number(x):
+        return None if x is None or not math.isfinite(float(x)) else float(x)
+
+    return Finding(check=check, severity=severity, value=number(value), threshold=number(threshold), model=model,
+                   message=message)
+
+
+def _g(x: float) -> str:
+    return "not computed" if x is None or not math.isfinite(x) else f"{x:.3g}"
+
+
+# --- convergence -------------------------------------------------------------------------------
+
+def convergence_findings(certificate) -> list:
+    """Asymptotic (rho < 1) and monotone (||M||_2 < 1) proof on the design model and on the plant set."""
+    c = certificate.convergence
+    if c.domain == "energy":
+        if c.method == "composite energy":
+            return [_finding("convergence", "pass", None, None, "design model",
+                             f"{certificate.law}: no lifted model, so rho and ||M||_2 are not computed; the "
+                             "composite-energy argument holds under its stated assumptions and the trials check V^j.")]
+        return [_finding("convergence", "warn", None, None, "design model",
+                         f"{certificate.law} has no convergence certificate: only the trials show what happens.")]
+    nominal = certificate.nominal or c
+    findings = _proof_pair(nominal.spectral_radius, nominal.max_singular_value, nominal.transient_peak,
+                           "design model", signal="input" if c.domain == "input" else "error")
+    if certificate.per_plant:
+        model = f"plant set (worst of {certificate.plants})"
+        findings += _proof_pair(c.spectral_radius, c.max_singular_value, float("nan"), model,
+                                signal="input" if c.domain == "input" else "error")
+    return findings
+
+
+def _proof_pair(rho: float, sigma: float, peak: float, model: str, *, signal: str) -> list:
+    if not math.isfinite(rho):
+        asymptotic = _finding("convergence", "warn", None, 1.0, model,
+                              "The spectral radius was not computed: convergence is not proven.")
+    elif rho < 1:
+        asymptotic = _finding("convergence", "pass", rho, 1.0, model,
+                              f"Asymptotic convergence proven: spectral radius {rho:.4g} < 1.")
+    else:
+        asymptotic = _finding("convergence", "fail", rho, 1.0, model,
+                              f"The iteration does not converge: spectral radius {rho:.4g} >= 1. Lower the gain, "
+                              "add a Q-filter or redesign the law; do not run it.")
+    if not math.isfinite(sigma):
+        monotone = _finding("convergence", "warn", None, 1.0, model,
+                            "||M||_2 was not computed: a monotone decrease of the 2-norm is not proven.")
+    elif sigma < 1:
+        monotone = _finding("convergence", "pass", sigma, 1.0, model,
+                            f"Monotone decrease of the {signal} 2-norm proven: ||M||_2 = {sigma:.4g} < 1 bounds "
+                            "every trial's ratio.")
+    else:
+        extra = f" (the transient can grow up to {peak:.3g} x)" if math.isfinite(peak) and peak > 1 else ""
+        monotone = _finding("convergence", "warn", sigma, 1.0, model,
+                            f"Monotone decrease not proven: ||M||_2 = {sigma:.4g} >= 1{extra}; the {signal} 2-norm "
+                            "may grow before it decays (see transient_growth).")
+    return [asymptotic, monotone]
+
+
+# --- trials ------------------------------------------------------------------------------------
+
+def growth_finding(norms: np.ndarray, model: str, t) -> object:
+    """transient_growth: the largest error norm over the trials against trial 0."""
+    if not np.all(np.isfinite(norms)):
+        return _finding("transient_growth", "fail", None, t.growth_warn, model,
+                        "The simulated error is not finite (it overflowed): the loop or the learning diverges.")
+    if norms[0] <= 0:
+        return _finding("transient_growth", "pass", None, t.growth_warn, model,
+                        "Trial 0 has no error: growth relative to it is not defined.")
+    growth = float(np.max(norms) / norms[0])
+    worst = int(np.argmax(norms))
+    if growth <= t.growth_warn:
+        return _finding("transient_growth", "pass", growth, t.growth_warn, model,
+                        f"The error norm never exceeds trial 0's (largest ratio {growth:.3g}).")
+    severity = "fail" if growth > t.growth_fail else "warn"
+    return _finding("transient_growth", severity, growth, t.growth_warn, model,
+                    f"The error norm grows to {growth:.3g} x trial 0's (trial {worst}) before it falls: on a machine "
+                    "that transient may hit limits or damage; lower the gain or use a law with a monotone certificate.")
+
+
+def rate_finding(norms: np.ndarray, model: str, certified: tuple, t) -> object:
+    """observed_rate: the measured per-trial decay against the certified figure for that model."""
+    rho, sigma, certified_model = certified
+    rate = observed_rate(norms)
+    bound = sigma if math.isfinite(sigma) and sigma < 1 else None
+    figure = bound if bound is not None else (rho if math.isfinite(rho) else None)
+    what = (f"certified bound ||M||_2 = {sigma:.3g}" if bound is not None else
+            f"asymptotic rate rho = {rho:.3g} (not a bound)" if figure is not None else "no certified rate")
+    label = f"{what} on the {certified_model}" if figure is not None else f"{what} ({certified_model})"
+    if not math.isfinite(rate):
+        return _finding("observed_rate", "fail" if not np.all(np.isfinite(norms)) else "pass", None, figure, model,
+                        "The rate was not computed: " + ("the error is not finite." if not np.all(np.isfinite(norms))
+                                                         else "too few trials."))
+    if rate >= 1:
+        return _finding("observed_rate", "fail", rate, figure, model,
+                        f"The error does not decay (observed {rate:.3g} per trial; {label}).")
+    if figure is not None and rate > figure + t.rate_margin:
+        return _finding("observed_rate", "warn", rate, figure, model,
+                        f"Observed decay {rate:.3g} per trial, much slower than the {label}: plan the number of "
+                        "trials with the observed rate" + (" (the model does not describe these trials)."
+                                                           if bound is not None else "."))
+    return _finding("observed_rate", "pass", rate, figure, model,
+                    f"Observed decay {rate:.3g} per trial ({label}).")
+
+
+def stall_finding(norms: np.ndarray, model: str, history, assessment, certificate, t, *, noisy: bool) -> object:
+    """stall: the error stops falling above ``stall_fraction`` of trial 0; where, and why when known."""
+    if not np.all(np.isfinite(norms)) or norms[0] <= 0:
+        return _finding("stall", "pass" if np.all(np.isfinite(norms)) else "fail", None, t.stall_fraction, model,
+                        "Not computed: " + ("the error is not finite." if not np.all(np.isfinite(norms))
+                                            else "trial 0 has no error."))
+    final = float(norms[-1] / norms[0])
+    at = stall_point(norms, t.stall_ratio)
+    if final <= t.stall_fraction or at is None:
+        still = "" if at is not None or final <= t.stall_fraction else " and is still falling"
+        return _finding("stall", "pass", final, t.stall_fraction, model,
+                        f"The last trial's error is {final:.3g} of trial 0's{still}.")
+    reason, severity = _stall_reason(norms, history, assessment, certificate, noisy=noisy)
+    return _finding("stall", severity, final, t.stall_fraction, model,
+                    f"The error stalls at {final:.3g} of trial 0's (norm {norms[-1]:.4g}) from trial {at}: {reason}")
+
+
+def _stall_reason(norms, history, assessment, certificate, *, noisy: bool) -> tuple:
+    """Why the error stops falling, when optilc knows, and the severity that follows."""
+    final = norms[-1]
+    limit = getattr(assessment, "limit_error_norm", float("nan"))
+    e0 = history.trials[0].e
+    unlearnable = float(np.linalg.norm(e0[:certificate.delay])) if certificate.delay else 0.0
+    active = [p.get("active") for p in history.params if isinstance(p, dict) and p.get("active")]
+    if noisy:
+        return ("the measurement noise / trial-varying disturbances set this floor; learning cannot remove "
+                "them (see the noise study).", "pass")
+    if active:
+        return ("input or rate bounds are active in the last updates: the constrained law has reached what the "
+                "bounds allow; relax them if the error matters more.", "warn")
+    if certificate.convergence.domain == "input":
+        return (f"the Q-filter's fixed point (predicted limit norm {_g(limit)}): raise the Q-filter's cutoff "
+                "if a smaller error is needed.", "warn")
+    if certificate.parameter_iteration is not None:
+        return (f"the best the feed-forward basis can do with this law (predicted limit norm {_g(limit)}): "
+                "enlarge the basis if a smaller error is needed.", "warn")
+    if math.isfinite(limit) and limit > 1e-9 * norms[0]:
+        return (f"the law's predicted fixed point (limit norm {_g(limit)}): directions of the error that the "
+                "law learns with a rate near 1 (small singular values of H, weights) stay.", "warn")
+    if unlearnable > 0.5 * final:
+        return (f"the first {certificate.delay} samples (before the delay) cannot be changed by learning "
+                f"(their error norm is {unlearnable:.4g}).", "warn")
+    return "optilc does not know why (model mismatch or unmodelled dynamics are likely).", "warn"
+
+
+# --- inputs ------------------------------------------------------------------------------------
+
+def chatter_findings(history, zeros, certificate, t) -> list:
+    """input_chatter of the learned signal and the total plant input in the last design-model trial."""
+    last = history.trials[-1]
+    signals = [("learned", last.u_ff), ("plant input", last.u)]
+    shares = {name: (high_frequency_share(u), alternation(u)) for name, u in signals if np.any(u)}
+    if not shares:
+        return [_finding("input_chatter", "pass", 0.0, t.chatter_share_warn, "design model",
+                         "The last trial's inputs are zero.")]
+    name = max(shares, key=lambda k: shares[k][0])
+    share, flips = shares[name]
+    if share > t.chatter_share_fail and flips > t.alternation_fail:
+        severity = "fail"
+    elif share > t.chatter_share_warn:
+        severity = "warn"
+    else:
+        return [_finding("input_chatter", "pass", share, t.chatter_share_warn, "design model",
+                         f"{share:.1%} of the {name} signal's energy lies above half the Nyquist frequency "
+                         f"(slope changes sign at {flips:.0%} of samples).")]
+    cause = _chatter_cause(zeros)
+    return [_finding("input_chatter", severity, share, t.chatter_share_warn, "design model",
+                     f"{share:.0%} of the {name} signal's energy lies above half the Nyquist frequency and its slope "
+                     f"changes sign at {flips:.0%} of samples: {cause} Remedies: a Q-filter (low-pass) on the "
+                     "update, a longer assumed delay, or a lower target bandwidth / larger input weight.")]
+
+
+def _chatter_cause(zeros) -> str:
+    if zeros is None or not zeros.computed:
+        return "the law likely inverts a zero of the design map (its zeros were not computed)."
+    negative = [z for z in zeros.zeros if z.real < 0 and abs(z) >= 0.5]
+    outside = [z for z in zeros.zeros if abs(z) > 1]
+    if negative:
+        return f"the law inverts the sampling zero at z = {_z(negative[0])} of the discrete design map."
+    if outside:
+        return f"the law inverts the non-minimum-phase zero at z = {_z(outside[0])}."
+    return "the law amplifies the design map's high-frequency gain (no zero near z = -1 or outside the circle)."
+
+
+def _z(z: complex) -> str:
+    return f"{z.real:.3g}" if abs(z.imag) < 1e-9 * max(1.0, abs(z)) else f"{z.real:.3g} {'+-'[z.imag < 0]} {abs(z.imag):.3g}j"
+
+
+def feedback_findings(history, t) -> list:
+    """feedback_growth: the last trial's feedback-input norm against trial 0's."""
+    norms = np.asarray(history.feedback_norm, dtype=float)
+    if norms.size == 0 or not norms[0] > 0:
+        return [_finding("feedback_growth", "pass", None, t.feedback_growth_warn, "design model",
+                         "Not applicable: the loop has no feedback input in trial 0.")]
+    growth = float(norms[-1] / norms[0])
+    if not math.isfinite(growth):
+        return [_finding("feedback_growth", "fail", None, t.feedback_growth_warn, "design model",
+                         "The feedback input is not finite.")]
+    if growth <= t.feedback_growth_warn:
+        return [_finding("feedback_growth", "pass", growth, t.feedback_growth_warn, "design model",
+                         f"The feedback input's norm ends at {growth:.3g} x trial 0's.")]
+    severity = "fail" if growth > t.feedback_growth_fail else "warn"
+    return [_finding("feedback_growth", severity, growth, t.feedback_growth_warn, "design model",
+                     f"The feedback input grows to {growth:.3g} x trial 0's: learning works against the feedback "
+                     "instead of relieving it (check the structure, the delay and the learned signal).")]
+
+
+def peak_findings(history, actuator, t, zeros=None) -> list:
+    """input_peak: the last trial's plant-input peak against trial 0's (or, when trial 0 applies no
+    input, against the static input ``pinv(G(1)) r`` that holds the reference) and the actuator limits."""
+    first = float(np.max(np.abs(history.trials[0].u))) if history.trials[0].u.size else 0.0
+    last = float(np.max(np.abs(history.trials[-1].u)))
+    findings = []
+    if not math.isfinite(last):
+        return [_finding("input_peak", "fail", None, t.peak_warn, "design model", "The plant input is not finite.")]
+    static = _static_input_peak(history, zeros)
+    scale, against = (first, "trial 0's") if first > 0 else (static, "the static input pinv(G(1)) r that holds "
+                                                                      "the reference")
+    if scale is not None and scale > 0:
+        ratio = last / scale
+        severity = "pass" if ratio <= t.peak_warn else ("fail" if ratio > t.peak_fail else "warn")
+        advice = "" if severity == "pass" else ": check the actuator can deliver it, or penalise the input"
+        findings.append(_finding("input_peak", severity, ratio, t.peak_warn, "design model",
+                                 f"The plant input's peak is {last:.4g} in the last trial, {ratio:.3g} x {against} "
+                                 f"({scale:.4g}){advice}."))
+    else:
+        findings.append(_finding("input_peak", "pass", None, t.peak_warn, "design model",
+                                 f"Not computed: trial 0 applies no input and the plant's static gain is not known; "
+                                 f"the last trial's peak is {last:.4g}."))
+    limits = [] if actuator is None else [np.asarray(v, dtype=float) for v in (actuator.lower, actuator.upper)
+                                          if v is not None]
+    if limits:
+        reach = max(float(np.max(np.abs(history.trials[-1].u) / np.max(np.abs(v)))) for v in limits)
+        severity = "warn" if reach >= t.limit_fraction else "pass"
+        findings.append(_finding("input_peak", severity, reach, t.limit_fraction, "design model",
+                                 f"The last trial's input reaches {reach:.0%} of the actuator limit"
+                                 + (": it saturates, and the linear certificate does not hold there." if severity ==
+                                    "warn" else ".")))
+    return findings
+
+
+def _static_input_peak(history, zeros) -> float | None:
+    """``max_t |pinv(G(1)) r(t)|``, or None when the plant's static gain is not known."""
+    gain = None if zeros is None else zeros.plant_static_gain
+    if gain is None or not np.any(gain):
+        return None
+    return float(np.max(np.abs(history.reference @ np.linalg.pinv(gain).T)))
+
+
+# --- model -------------------------------------------------------------------------------------
+
+def zero_findings(zeros, law: str, t) -> list:
+    """zeros: the design map's zeros outside or near the unit circle, reported before any trial."""
+    if zeros is None or not zeros.computed:
+        reason = "not computed" if zeros is None else f"not computed: {zeros.reason}"
+        return [_finding("zeros", "pass", None, t.near_unit_circle, "design model", f"Zeros of the design map {reason}.")]
+    if zeros.zeros.size == 0:
+        return [_finding("zeros", "pass", 0.0, t.near_unit_circle, "design model", "The design map has no finite zeros.")]
+    largest = zeros.largest_magnitude
+    listed = ", ".join(_z(z) for z in zeros.zeros[np.argsort(-np.abs(zeros.zeros))][:4])
+    if largest < t.near_unit_circle:
+        return [_finding("zeros", "pass", largest, t.near_unit_circle, "design model",
+                         f"Zeros of the design map ({listed}) lie well inside the unit circle.")]
+    kinds = []
+    if any(abs(z) > 1 and z.real < 0 and abs(z.imag) < 1e-9 for z in zeros.zeros):
+        kinds.append("a negative real zero outside the circle (typically a sampling zero of the hold)")
+    elif any(abs(z) > 1 for z in zeros.zeros):
+        kinds.append("a non-minimum-phase zero")
+    if any(t.near_unit_circle <= abs(z) <= 1 and z.real < 0 for z in zeros.zeros):
+        kinds.append("a zero near z = -1 (a sampling zero)")
+    inverting = law in INVERTING_LAWS
+    what = " and ".join(kinds) or "a zero near the unit circle"
+    consequence = ("this law inverts the design map, so its input may alternate or grow along the trial (see "
+                   "input_chatter)." if inverting else "this law does not invert the map; the slow components "
+                   "of the error near that zero learn slowly.")
+    return [_finding("zeros", "warn" if inverting else "pass", largest, t.near_unit_circle, "design model",
+                     f"The design map has {what} ({listed}): {consequence}")]
+
+
+def oscillation_findings(certificate) -> list:
+    """oscillatory_learning: eigenvalues of H A of a SISO per-sample law complex or outside (0, 1]."""
+    c = certificate.convergence
+    siso = np.size(certificate.first_markov) == 1
+    if certificate.law not in PER_SAMPLE_LAWS or not siso or c.domain != "error" or c.eigenvalues.size == 0:
+        return []
+    lam = 1.0 - np.asarray((certificate.nominal or c).eigenvalues, dtype=complex)
+    complex_part = float(np.max(np.abs(lam.imag)))
+    outside = lam[(lam.real <= 0) | (lam.real > 1)]
+    if complex_part <= 1e-9 * max(1.0, float(np.max(np.abs(lam)))) and outside.size == 0:
+        return [_finding("oscillatory_learning", "pass", float(np.max(lam.real)), 1.0, "design model",
+                         f"The eigenvalues of H A are real in (0, 1] (largest {np.max(lam.real):.3g}): every error "
+                         "component decays without changing sign from trial to trial.")]
+    worst = lam[np.argmax(np.abs(1.0 - lam))]
+    return [_finding("oscillatory_learning", "warn", float(abs(1.0 - worst)), 1.0, "design model",
+                     f"Eigenvalues of H A are {'complex' if complex_part > 1e-9 else 'outside (0, 1]'} (e.g. "
+                     f"{_z(complex(worst))}): error components change sign or oscillate from trial to trial; a "
+                     "smaller gain or the true delay makes the learning monotone in each component.")]
