@@ -174,8 +174,7 @@ def _certificate_section(design, certificate, figures) -> dict:
         ["transient peak max_k ||M^k||_2 (k <= 200)", _finite(c.transient_peak), None],
         ["assumed delay d / relative degree m", f"{certificate.delay} / {certificate.relative_degree}", None],
         ["first Markov block h_d", _short_matrix(certificate.first_markov), None],
-        ["admissible scalar eta (rho < 1)", _range_text(certificate.eta_range_asymptotic), None],
-        ["admissible scalar eta (||.||_2 < 1)", _range_text(certificate.eta_range_monotone), None],
+        *_eta_rows(certificate),
         ["deadbeat gain h_d^-1", _short_matrix(certificate.deadbeat_gain), None],
         ["condition number of H", _finite(certificate.condition_number), None],
         ["plants covered", certificate.plants, "design model only" if certificate.robust is None else None],
@@ -401,9 +400,19 @@ def _finite(value: float):
     return value if np.isfinite(value) else None
 
 
+def _eta_rows(certificate) -> list:
+    """The admissible scalar eta rows: the ranges, or "not computed" and why (analysis.gain_ranges)."""
+    asymptotic, monotone = certificate.eta_range_asymptotic, certificate.eta_range_monotone
+    reason = getattr(certificate, "eta_range_not_computed", None)
+    if asymptotic is None and monotone is None:
+        return [["admissible scalar eta (rho < 1, ||.||_2 < 1)", "not computed", reason]]
+    return [["admissible scalar eta (rho < 1)", _range_text(asymptotic), reason if asymptotic is None else None],
+            ["admissible scalar eta (||.||_2 < 1)", _range_text(monotone), reason if monotone is None else None]]
+
+
 def _range_text(r) -> str:
     if r is None:
-        return "n/a (non-square plant)"
+        return "not computed"
     if r.empty:
         return "none: no scalar gain converges"
     return f"({r.low:.4g}, {r.high:.4g})"
