@@ -1,0 +1,149 @@
+"""The design review (optilc.studies.design_review): its measures against closed forms, its checks on
+designs an engineer would or would not run, and its verdict in summary.json, the report and the CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from optilc import analysis, cli, design, spec, studies
+from optilc.report.model import Verification
+from optilc.studies.review_signals import alternation, high_frequency_share, observed_rate, stall_point
+
+DESIGNS = Path(__file__).resolve().parents[1] / "designs"
+FINDING_KEYS = {"check", "severity", "value", "threshold", "model", "message"}
+
+
+# -- the measures ---------------------------------------------------------------------------------
+
+def test_observed_rate_of_a_geometric_decay_is_its_ratio():
+    # ||e_k|| = 3 * 0.4^k: the excess over the last trial decays by 0.4 exactly while it is large.
+    norms = 3.0 * 0.4 ** np.arange(12)
+    assert observed_rate(norms) == pytest.approx(0.4, rel=1e-3)  # the floor 0.4^11 bends the last step
+
+
+def test_observed_rate_ignores_the_floor():
+    # A stall at 0.2: 0.2 + 0.5^k. The excess over the floor decays at 0.5 (up to the floor's own 0.5^K).
+    norms = 0.2 + 0.5 ** np.arange(20)
+    assert observed_rate(norms) == pytest.approx(0.5, rel=1e-4)
+    # (0.2 + 0.5^(k+1)) / (0.2 + 0.5^k): 0.881 at k = 4, 0.932 at k = 5, rising towards 1 after.
+    assert stall_point(norms, 0.9) == 5
+
+
+def test_observed_rate_of_growth_is_at_least_one():
+    assert observed_rate(np.array([1.0, 2.0, 4.0])) == pytest.approx(2.0)
+    assert np.isnan(observed_rate(np.array([1.0])))
+    assert np.isnan(observed_rate(np.array([1.0, np.inf])))
+
+
+def test_chatter_measures_of_an_alternating_and_a_smooth_signal():
+    k = np.arange(200)
+    zigzag = ((-1.0) ** k)[:, None]
+    smooth = np.sin(2 * np.pi * k / 200)[:, None]
+    # (-1)^k is the Nyquist frequency: all its energy lies above half of it, its slope flips every sample.
+    assert high_frequency_share(zigzag) == pytest.approx(1.0)
+    assert alternation(zigzag) == pytest.approx(1.0)
+    # One period over the trial: no energy above f_s/4 (to round-off); the slope flips twice in 198 pairs.
+    assert high_frequency_share(smooth) < 1e-20
+    assert alternation(smooth) == pytest.approx(2 / 198)
+    assert high_frequency_share(np.ones((50, 1))) == 0.0
+
+
+# -- the checks on designs ----------------------------------------------------------------------
+
+def _review(text: str):
+    built = design.build(spec.loads(text))
+    problem = built.problem()
+    certificate = analysis.certify(built.law, problem, plant_set=built.plant_set)
+    history = built.run()
+    run = Verification(label="design model", history=history, assessment=studies.assess(history, built.law, problem))
+    return studies.review_design(certificate, [run], zeros=analysis.design_zeros(built.loop))
+
+
+def _severity(review, check, model="design model"):
+    return {f.severity for f in review.findings if f.check == check and f.model == model}
+
+
+def test_a_gain_that_diverges_is_rejected_with_its_spectral_radius():
+    # Example 5.1 with eta = 45 (the book's divergent case): rho = |1 - 45 h_d| = |1 - 45 * 0.05346| = 1.406.
+    text = (DESIGNS / "example_5_1.yaml").read_text().replace("eta: 9.2", "eta: 45")
+    review = _review(text)
+    assert review.verdict == "reject"
+    asymptotic = next(f for f in review.findings if f.check == "convergence" and f.threshold == 1.0)
+    assert asymptotic.severity == "fail" and asymptotic.value == pytest.approx(abs(1 - 45 * 0.0534601956473511))
+    assert "does not converge" in asymptotic.message
+    assert "fail" in _severity(review, "transient_growth")
+
+
+def test_example_5_1_passes_convergence_rate_and_oscillation():
+    review = _review((DESIGNS / "example_5_1.yaml").read_text())
+    assert _severity(review, "convergence") == {"pass"}
+    rate = next(f for f in review.findings if f.check == "observed_rate")
+    # Certified bound ||I - H A||_2 = 0.5728 (summary.json); the trials decay at 0.488 per trial.
+    assert rate.severity == "pass" and rate.value < rate.threshold == pytest.approx(0.5728, rel=1e-3)
+    oscillation = next(f for f in review.findings if f.check == "oscillatory_learning")
+    # p_type on a SISO plant: H A = eta H has the single eigenvalue eta h_d = 9.2 * 0.05346 = 0.4918 in (0, 1].
+    assert oscillation.severity == "pass" and oscillation.value == pytest.approx(9.2 * 0.0534601956473511)
+
+
+def test_a_norm_optimal_inverse_of_a_fast_sampled_third_order_plant_is_not_accepted():
+    # Example 5.1's plant at dt = 0.02 s: the hold adds the sampling zeros of relative degree 3, one near
+    # -3.5 (outside the circle); norm-optimal ILC with a tiny input-change weight inverts it.
+    text = """
+name: norm-optimal-fast-third-order
+plant: {kind: transfer_function, num: [1.8], den: {roots: [-1, -2, -9.5]}, dt: 0.02}
+task: {samples: 200, reference: "sin(2*t) + square(1.2*t)"}
+learning: {law: norm_optimal, qe: 1.0, s: 1.0e-6, r: 0.0}
+verify: {trials: 4}
+"""
+    review = _review(text)
+    assert review.verdict != "accept"
+    zeros = next(f for f in review.findings if f.check == "zeros")
+    assert zeros.value > 3 and "outside the circle" in zeros.message
+    peak = next(f for f in review.findings if f.check == "input_peak")
+    assert peak.severity == "fail" and "static input" in peak.message
+
+
+# -- the verdict in summary.json, the report and the CLI -----------------------------------------
+
+@pytest.fixture(scope="module")
+def counterexample(tmp_path_factory):
+    out = tmp_path_factory.mktemp("counterexample") / "out"
+    code = cli.main(["design", str(DESIGNS / "counterexample_prefilter_chatter.yaml"), "--out", str(out), "--quiet",
+                     "--strict"])
+    return code, out
+
+
+def test_the_counterexample_is_rejected_and_strict_exits_3(counterexample):
+    code, out = counterexample
+    assert code == cli.EXIT_REJECTED == 3
+    review = json.loads((out / "summary.json").read_text())["review"]
+    assert review["verdict"] == "reject"
+    assert all(set(f) == FINDING_KEYS for f in review["findings"])
+    failed = {f["check"] for f in review["findings"] if f["severity"] == "fail"}
+    assert {"input_chatter", "feedback_growth"} <= failed
+    chatter = next(f for f in review["findings"] if f["check"] == "input_chatter")
+    assert chatter["value"] > 0.9 and "sampling zero at z = -0.967" in chatter["message"]
+    growth = next(f for f in review["findings"] if f["check"] == "feedback_growth")
+    assert growth["value"] == pytest.approx(12.46, rel=1e-3)  # ||u_fb,15|| / ||u_fb,0|| of the shipped run
+
+
+def test_the_counterexample_report_leads_with_a_red_verdict(counterexample):
+    _, out = counterexample
+    page = (out / "report.html").read_text()
+    verdict = page.index('id="verdict"')
+    assert 'class="verdict verdict-reject"' in page and "REJECT" in page[verdict:verdict + 300]
+    assert verdict < page.index('class="summary"') < page.index("<main>")
+    assert '<section id="review">' in page
+
+
+def test_the_shipped_prefilter_design_is_not_rejected(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli.main(["design", str(DESIGNS / "prefilter_unstable.yaml"), "--out", str(out), "--quiet", "--strict"]) == 0
+    assert capsys.readouterr().err.strip().splitlines()[-1].startswith("optilc: verdict: ")
+    review = json.loads((out / "summary.json").read_text())["review"]
+    assert review["verdict"] in ("accept", "warn")
+    assert {f["severity"] for f in review["findings"] if f["check"] == "input_chatter"} == {"pass"}
