@@ -23,7 +23,7 @@ import pytest
 
 from optilc import LearningProblem, certify, eta_range, lift
 from optilc.analysis.blas_threads import SINGLE_THREAD_LIMIT, blas_threads
-from optilc.analysis.gain_ranges import scalar_gain_ranges, scalar_gain_reason
+from optilc.analysis.gain_ranges import gain_sweep, scalar_gain_ranges, scalar_gain_reason
 from optilc.analysis.lifted_iteration import EtaRange
 from optilc.laws import FirLaw, LiftedMatrix, NormOptimal, PType, QFilter, ZeroPhaseLowPass
 
@@ -148,3 +148,13 @@ def test_blas_threads_limits_every_blas_pool_for_small_matrices():
     before = [info["num_threads"] for info in threadpool_info() if info["user_api"] == "blas"]
     with blas_threads(SINGLE_THREAD_LIMIT + 1):
         assert [info["num_threads"] for info in threadpool_info() if info["user_api"] == "blas"] == before
+
+
+def test_gain_sweep_is_rho_and_the_2_norm_of_i_minus_eta_h():
+    lifted = lift(LAG, 12)
+    gains = np.linspace(0.0, 5.0, 7)
+    rho, sigma = gain_sweep(lifted, gains)
+    for gain, r, s in zip(gains, rho, sigma, strict=True):
+        M = np.eye(12) - gain * lifted.H
+        assert r == pytest.approx(abs(1 - gain * 0.5), abs=1e-14)  # triangular: eig = 1 - eta h_1
+        assert s == pytest.approx(np.linalg.svd(M, compute_uv=False)[0], rel=1e-13)

@@ -17,11 +17,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optilc.analysis.lifted_iteration import EtaRange, _asymptotic_range, eta_range
+from optilc.analysis.blas_threads import blas_threads
+from optilc.analysis.lifted_iteration import EtaRange, _asymptotic_range, block_triangular_eigenvalues, eta_range
 from optilc.models import lifted as lifted_model  # DENSE_LIMIT read at call time (tests lower it)
 from optilc.models.lifted import LiftedSystem, is_long
 
-__all__ = ["GainRanges", "NOT_COMPUTED", "scalar_gain_ranges", "scalar_gain_reason"]
+__all__ = ["GainRanges", "NOT_COMPUTED", "gain_sweep", "scalar_gain_ranges", "scalar_gain_reason"]
 
 #: Why a law without a scalar gain gets no eta ranges, by law name.
 NOT_COMPUTED = {
@@ -106,3 +107,30 @@ def scalar_gain_ranges(law, lifted: LiftedSystem) -> GainRanges:
                           f"eta_range_monotone: the {lifted.samples}-sample window is beyond the dense limit of "
                           f"{lifted_model.DENSE_LIMIT}; ||I - eta H||_2 needs the dense lifted H")
     return GainRanges(eta_range(lifted), eta_range(lifted, criterion="singular_value"))
+
+
+def gain_sweep(lifted: LiftedSystem, gains) -> tuple[np.ndarray, np.ndarray]:
+    """Spectral radius and largest singular value of ``I - eta H`` over scalar gains (a figure's data).
+
+    Parameters
+    ----------
+    lifted : LiftedSystem
+        Square lifted design model, ``(N*ny, N*ny)``, at most ``DENSE_LIMIT`` rows.
+    gains : (G,) array_like
+        The scalar gains eta.
+
+    Returns
+    -------
+    rho, sigma : (G,) ndarray
+        ``rho(I - eta H)`` (eigenvalues read from the diagonal blocks when H is block
+        triangular) and ``||I - eta H||_2``, one dense SVD per gain, with one BLAS thread
+        (:func:`optilc.analysis.blas_threads.blas_threads`).
+    """
+    identity = np.eye(lifted.H.shape[0])
+    rho, sigma = [], []
+    with blas_threads(lifted.H.shape[0]):
+        for gain in np.asarray(gains, dtype=float):
+            M = identity - gain * lifted.H
+            rho.append(float(np.max(np.abs(block_triangular_eigenvalues(M, lifted.ny)))))
+            sigma.append(float(np.linalg.norm(M, 2)))
+    return np.array(rho), np.array(sigma)

@@ -370,7 +370,7 @@ def _parameterised_section(design, certificate, run: Verification, generalisatio
 
 def _gain_sweep(design, certificate):
     """rho and ||.||_2 of I - eta H over a range of scalar eta (scalar P-type laws only)."""
-    from optilc.analysis.lifted_iteration import block_triangular_eigenvalues
+    from optilc.analysis.gain_ranges import gain_sweep
     from optilc.models.lifted import is_long
     from optilc.simulation.problem import LearningProblem
 
@@ -383,16 +383,11 @@ def _gain_sweep(design, certificate):
     deadbeat = certificate.deadbeat_gain if isinstance(certificate.deadbeat_gain, float) else 0.0
     span = max(abs(eta) * 2.5, abs(deadbeat) * 2.2)
     gains = np.linspace(0, span if eta > 0 else -span, 121)
-    identity = np.eye(lifted.H.shape[0])
-    rho, sigma = [], []
-    for gain in gains:
-        M = identity - gain * lifted.H
-        rho.append(np.max(np.abs(block_triangular_eigenvalues(M, lifted.ny))))
-        sigma.append(np.linalg.norm(M, 2))
+    rho, sigma = gain_sweep(lifted, gains)  # one BLAS thread: 121 small SVDs
     marks = {"design eta": eta}
     if deadbeat:
         marks["deadbeat"] = deadbeat
-    return gains, {"spectral radius": np.array(rho), "max singular value": np.array(sigma)}, marks
+    return gains, {"spectral radius": rho, "max singular value": sigma}, marks
 
 
 def _finite(value: float):
