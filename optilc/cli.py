@@ -28,11 +28,30 @@ EXIT_REJECTED = 3
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
 
 
+HELP_EPILOG = """examples:
+  optilc validate designs/example_5_1.yaml           check a spec without designing
+  optilc design designs/example_5_1.yaml             design, verify, write reports/example-5-1/
+  optilc design spec.yaml --out DIR --force          replace the report in DIR
+  optilc design spec.yaml --strict                   exit 3 when the review rejects the design
+  optilc schema > optilc-spec.schema.json            the spec's JSON Schema, for editors
+
+exit codes:
+  0    success (the verdict line says accept, warn or reject)
+  1    the design cannot be made (infeasible, solver failure, non-finite simulation)
+  2    bad input: a bad spec, a refused output directory, a usage error
+  3    --strict only: the design review's verdict is reject (the report is written)
+  130  interrupted by Ctrl-C (a previous report stays as it was)
+  143  terminated by SIGTERM (a previous report stays as it was)
+
+docs: docs/cli.md (commands), docs/spec.md (the spec), docs/review.md (the design review)"""
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="optilc", description="Design iterative learning control laws from a YAML spec: a "
-        "learning law, its convergence certificate, a verification by simulated trials, and an "
-        "HTML report with a summary.json twin.")
+        "learning law, its convergence certificate, a verification by simulated trials, a design "
+        "review, and an HTML report with a summary.json twin.", epilog=HELP_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"optilc {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
     design = commands.add_parser("design", help="design, verify and write report.html + summary.json")
@@ -44,6 +63,7 @@ def _parser() -> argparse.ArgumentParser:
                         help="exit 3 when the design review's verdict is reject (the report is still written)")
     validate = commands.add_parser("validate", help="check a spec without designing")
     validate.add_argument("spec", metavar="SPEC.yaml")
+    commands.add_parser("schema", help="print the JSON Schema of the spec (for editors) on stdout")
     for command in (design, validate):
         command.add_argument("--allow-dir", metavar="DIR", action="append", default=[],
                              help="a folder besides the spec's own that its CSV files may come from (repeatable)")
@@ -68,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "validate":
             return _validate(args)
+        if args.command == "schema":
+            return _schema()
         return _design(args)
     except KeyboardInterrupt:
         _say("optilc: interrupted (Ctrl-C); no new report was written (a previous one is unchanged)")
@@ -96,6 +118,27 @@ def _terminate(signum, frame):
 
 def _say(message: str) -> None:
     print(message, file=sys.stderr)
+
+
+def _schema() -> int:
+    """The spec's JSON Schema (pydantic's, draft 2020-12), without the fields the loader sets."""
+    import json
+
+    from optilc.spec.document import DesignSpec
+
+    schema = DesignSpec.model_json_schema()
+    for internal in ("source_path", "sha256"):
+        schema.get("properties", {}).pop(internal, None)
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "optilc design spec"
+    try:
+        print(json.dumps(schema, indent=2, sort_keys=True))
+        sys.stdout.flush()
+    except BrokenPipeError:  # optilc schema | head: the reader has what it wanted
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return EXIT_OK
 
 
 def _validate(args) -> int:

@@ -75,3 +75,18 @@ def test_the_cli_reports_a_bomb_in_a_spec_without_a_traceback(tmp_path, capsys):
 def test_every_shipped_design_passes_the_checks():
     for path in sorted((REPO / "designs").glob("*.yaml")):
         assert spec.load(path).name
+
+
+@pytest.mark.parametrize("text, value", [
+    ("x: 1e-4", 1e-4), ("x: 2e3", 2000.0), ("x: -1E5", -1e5), ("x: +3e+2", 300.0), ("x: 1.5e-3", 1.5e-3),
+    ("x: .5", 0.5), ("x: 10", 10), ("x: '1e-4'", "1e-4"), ("x: 1e-4s", "1e-4s"),
+])
+def test_numbers_follow_the_yaml_1_2_float_rule(text, value):
+    # YAML 1.1 (pyyaml's default) reads 1e-4 as the text '1e-4'; YAML 1.2 as the number. Quoted stays text.
+    parsed = parse(text, "numbers.yaml")["x"]
+    assert parsed == value and type(parsed) is type(value)
+
+
+def test_an_exponent_without_a_dot_reaches_the_spec_as_a_number():
+    text = (REPO / "designs" / "example_5_1.yaml").read_text().replace("eta: 9.2", "eta: 92e-1")
+    assert spec.loads(text).learning.eta == pytest.approx(9.2)

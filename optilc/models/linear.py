@@ -147,11 +147,12 @@ def from_transfer_function(num, den, *, dt: float, continuous: bool, method: str
         raise SpecError(
             f"expected a proper transfer function (numerator degree <= denominator degree), got "
             f"degrees {len(num) - num_lead - 1} and {len(den) - lead - 1}", path=path or name)
-    text = f"{_poly_text(num, 's' if continuous else 'z')} / {_poly_text(den, 's' if continuous else 'z')}"
+    var = "s" if continuous else "z"
+    text = f"{_factor_text(num, var)} / {_factor_text(den, var)}"
     if continuous:
         tf = control.tf(num, den)
         discrete = discretise(control.ss(tf), dt, method=method, path=path or name)
-        return LinearPlant(discrete, name=name, description=f"({text}), {method} at dt = {dt:g} s",
+        return LinearPlant(discrete, name=name, description=f"{text}, {method} at dt = {dt:g} s",
                            continuous=tf)
     tf = control.tf(num, den, dt)
     return LinearPlant(control.ss(tf), name=name, description=f"{text}, dt = {dt:g} s")
@@ -182,6 +183,12 @@ def from_state_space(A, B, C, D, *, dt: float, continuous: bool, method: str = "
                        description=f"discrete state space ({nx} states), dt = {dt:g} s")
 
 
+def _factor_text(coefficients: np.ndarray, var: str) -> str:
+    """A polynomial as a factor of a fraction: ``1.8``, ``s``, or ``(s^2 + 3 s + 2)`` in parentheses."""
+    text = _poly_text(coefficients, var)
+    return f"({text})" if (" + " in text or " - " in text) else text
+
+
 def _poly_text(coefficients: np.ndarray, var: str) -> str:
     degree = len(coefficients) - 1
     terms = []
@@ -190,7 +197,7 @@ def _poly_text(coefficients: np.ndarray, var: str) -> str:
             continue
         mono = "" if power == 0 else (var if power == 1 else f"{var}^{power}")
         coef = f"{c:.6g}" if (mono == "" or abs(c) != 1) else ("-" if c < 0 else "")
-        terms.append(f"{coef}{mono}")
+        terms.append(f"{coef} {mono}" if coef not in ("", "-") and mono else f"{coef}{mono}")
     return " + ".join(terms).replace("+ -", "- ") or "0"
 
 

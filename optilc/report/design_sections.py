@@ -144,8 +144,23 @@ def _prefilter_section(design, data: dict, history, figures) -> dict:
 
 
 def _short(value) -> str:
-    if isinstance(value, float):
-        return f"{value:.4g}"
+    """A law parameter or synthesis value as text: 4 digits, "none", long lists collapsed, dicts flattened."""
+    if value is None:
+        return "none"
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if isinstance(value, (float, np.floating)):
+        return f"{float(value):.4g}"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, dict):
+        return "{" + "; ".join(f"{k}: {_short(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, (list, tuple, np.ndarray)):
+        items = np.asarray(value, dtype=object).reshape(-1).tolist() if np.ndim(value) > 1 else list(value)
+        if len(items) > 6:
+            return (f"[{', '.join(_short(v) for v in items[:3])}, ..., {_short(items[-1])}] "
+                    f"({len(items)} values)")
+        return "[" + ", ".join(_short(v) for v in items) + "]"
     return str(value)
 
 
@@ -168,15 +183,26 @@ def _certificate_section(design, certificate, figures) -> dict:
     c = certificate.convergence
     if c.domain == "energy":
         return _energy_certificate_section(design, certificate)
+    nominal = certificate.nominal or c
     rows = [
-        ["spectral radius rho(M)", c.spectral_radius, "asymptotic convergence" if c.asymptotic else "NOT convergent"],
-        ["max singular value ||M||_2", c.max_singular_value, "monotone" if c.monotone else "not proven monotone"],
-        ["transient peak max_k ||M^k||_2 (k <= 200)", _finite(c.transient_peak), None],
+        ["spectral radius rho(M), design model", nominal.spectral_radius,
+         "asymptotic convergence" if nominal.asymptotic else "NOT convergent"],
+        ["max singular value ||M||_2, design model", nominal.max_singular_value,
+         "monotone" if nominal.monotone else "not proven monotone"],
+        ["transient peak max_k ||M^k||_2 (k <= 200), design model", _finite(nominal.transient_peak), None],
+    ]
+    if certificate.per_plant:
+        rows += [[f"spectral radius, worst of the plant set ({certificate.plants} plants)", c.spectral_radius,
+                  "asymptotic convergence on every covered plant" if c.asymptotic else "NOT convergent on every plant"],
+                 [f"max singular value, worst of the plant set ({certificate.plants} plants)", c.max_singular_value,
+                  "monotone on every covered plant" if c.monotone else "not proven monotone on every plant"]]
+    rows += [
         ["assumed delay d / relative degree m", f"{certificate.delay} / {certificate.relative_degree}", None],
         ["first Markov block h_d", _short_matrix(certificate.first_markov), None],
         *_eta_rows(certificate),
-        ["deadbeat gain h_d^-1", _short_matrix(certificate.deadbeat_gain), None],
-        ["condition number of H", _finite(certificate.condition_number), None],
+        ["deadbeat gain h_d^-1", *_deadbeat_cells(certificate)],
+        ["condition number of H", _finite(certificate.condition_number),
+         None if np.isfinite(certificate.condition_number) else "no dense lifted H (long trial or no lifted model)"],
         ["plants covered", certificate.plants, "design model only" if certificate.robust is None else None],
     ]
     figs = [] if c.eigenvalues.size == 0 else [{
@@ -190,16 +216,60 @@ def _certificate_section(design, certificate, figures) -> dict:
                      "caption": "Spectral radius and largest singular value of I - eta H against a scalar "
                                 "learning gain eta, for the assumed delay."})
     notes = []
-    if c.asymptotic and not c.monotone:
-        notes.append(f"rho < 1 but ||M||_2 = {c.max_singular_value:.4g} >= 1: the error may grow "
-                     f"(up to x{c.transient_peak:.4g}) before it converges.")
+    if nominal.asymptotic and not nominal.monotone:
+        peak = f" (up to x{nominal.transient_peak:.4g})" if np.isfinite(nominal.transient_peak) else ""
+        notes.append(f"On the design model rho < 1 but ||M||_2 = {nominal.max_singular_value:.4g} >= 1: the error "
+                     f"may grow{peak} before it converges.")
     if certificate.delay != certificate.relative_degree:
         notes.append(f"The law assumes delay {certificate.delay} but the design model's relative degree is "
                      f"{certificate.relative_degree}.")
     return _section("certificate", "Certificate", paragraphs=[certificate.statement], notes=notes,
-                    tables=[{"caption": "Recomputed from the lifted design model",
+                    tables=[{"caption": _certificate_caption(c),
                              "columns": ["quantity", "value", "verdict"], "rows": rows}],
                     figures=figs)
+
+
+def _rate_lines(certificate, label: str, norms) -> dict:
+    """The geometric lines of an error-norm plot: certified bound, asymptotic rate, observed rate."""
+    from optilc.studies.review_signals import observed_rate
+
+    nominal = certificate.nominal or certificate.convergence
+    worst = certificate.convergence
+    on_design = label == "design model"
+    which = nominal if on_design else worst
+    model = "design model" if on_design or not certificate.per_plant else "plant set"
+    lines = {}
+    if on_design or certificate.per_plant:
+        if which.domain == "error" and np.isfinite(which.max_singular_value) and which.max_singular_value < 1:
+            lines[f"certified bound sigma^k ({model})"] = which.max_singular_value
+        lines[f"asymptotic rate rho^k ({model}, not a bound)"] = which.spectral_radius
+    lines["observed rate"] = observed_rate(np.asarray(norms, dtype=float))
+    return lines
+
+
+def _certificate_caption(c) -> str:
+    """What the certificate table was computed from, in words."""
+    if c.method == "frequency condition":
+        return "Frequency condition of the design model (long trial: no lifted matrices were formed)"
+    if c.method.startswith("local Jacobian"):
+        return "Recomputed from the trial Jacobian of the design model (a local result)"
+    if c.method == "frequency bound":
+        return "Recomputed from the lifted design model (eigenvalues exact, ||M||_2 by its frequency bound)"
+    return "Recomputed from the lifted design model"
+
+
+def _deadbeat_cells(certificate) -> list:
+    """[value, why] of the deadbeat gain h_d^-1: the gain, or "not computed" and the reason."""
+    if certificate.deadbeat_gain is not None:
+        return [_short_matrix(certificate.deadbeat_gain), None]
+    h = np.asarray(certificate.first_markov, dtype=float)
+    if not np.all(np.isfinite(h)):
+        return ["not computed", "no lifted model"]
+    if h.shape[0] != h.shape[1]:
+        return ["not computed", f"h_d is {h.shape[0]} x {h.shape[1]} (not square)"]
+    if np.linalg.cond(h) > 1e12:
+        return ["none", "h_d is singular"]
+    return ["not computed", "not needed by this certificate (long trial)"]
 
 
 #: Attributes of synthesis results copied into summary.json (when present).
@@ -391,8 +461,8 @@ def _gain_sweep(design, certificate):
 
 
 def _finite(value: float):
-    """A number for a table cell, or None (shown as a dash) when it was not computed."""
-    return value if np.isfinite(value) else None
+    """A number for a table cell, or "not computed"."""
+    return value if np.isfinite(value) else "not computed"
 
 
 def _eta_rows(certificate) -> list:
@@ -413,13 +483,16 @@ def _range_text(r) -> str:
     return f"({r.low:.4g}, {r.high:.4g})"
 
 
-def _short_matrix(value) -> str:
+def _short_matrix(value, *, missing: str = "not computed") -> str:
+    """A small matrix as ``[a, b; c, d]`` (4 digits); larger ones by their size and largest entry."""
     if value is None:
-        return "none (singular)"
-    array = np.asarray(value, dtype=float)
+        return missing
+    array = np.atleast_2d(np.asarray(value, dtype=float))
     if array.size == 1:
         return f"{array.item():.4g}"
-    return np.array2string(array, precision=4, suppress_small=True)
+    if array.size > 16:
+        return f"{array.shape[0]} x {array.shape[1]} matrix, largest |entry| {np.max(np.abs(array)):.4g}"
+    return "[" + "; ".join(", ".join(f"{x:.4g}" for x in row) for row in array) + "]"
 
 
 def _input_curves(design, h, last: int) -> dict:
@@ -450,10 +523,12 @@ def _verification_section(design, certificate, run: Verification, figures, index
     rate = certificate.spectral_radius if np.isfinite(certificate.spectral_radius) else None
     last = len(h.trials) - 1
     figs = [
-        {"title": "Error norm per trial", "svg": figures.error_norm_figure(
-            {"simulated": h.error_norm, _prediction_label(design.law): a.predicted_error_norm}, rate=rate,
-            rate_label="spectral radius"),
-         "caption": "2-norm of the trial error (log scale) beside the geometric decay at the spectral radius."},
+        {"title": f"Error norm per trial ({run.label})", "svg": figures.error_norm_figure(
+            {f"simulated ({run.label})": h.error_norm, _prediction_label(design.law): a.predicted_error_norm},
+            lines=_rate_lines(certificate, run.label, h.error_norm)),
+         "caption": f"2-norm of the trial error on the {run.label} (log scale). Dashed: the certified bound "
+                    "sigma^k of the design model where ||M||_2 < 1 (every trial must stay under it); dotted: "
+                    "rho^k, the asymptotic rate (not a bound); dash-dotted: the observed per-trial rate."},
         {"title": "Reference and output", "svg": figures.tracking_figure(
             h.t, h.reference, {"trial 0": h.trials[0].y, f"trial {last}": h.trials[-1].y}),
          "caption": "Reference (dashed) and plant output in the first and the last trial."},
@@ -483,18 +558,21 @@ def _verification_section(design, certificate, run: Verification, figures, index
         f"{h.error_norm[-1]:.4g} in trial {last}; {feedback_text}.",
         f"Largest deviation of the simulated error norms from the {_prediction_label(design.law)}: "
         f"{a.prediction_deviation:.3g} of the trial-0 norm; predicted limit error norm "
-        f"{a.limit_error_norm:.4g}.",
+        + (f"{a.limit_error_norm:.4g}." if np.isfinite(a.limit_error_norm) else
+           "not computed (no dense lifted fixed point for this law or trial length)."),
     ]
     notes = list(notes_extra)
     eigenvalues = certificate.convergence.eigenvalues
     distinct = np.unique(np.round(eigenvalues, 9)).size if eigenvalues.size else 0
     final = a.ratios[-1] if last > 0 else float("nan")
-    if last > 0 and certificate.convergence.asymptotic and 0 < distinct < eigenvalues.size and final > 1.05 * rate:
+    noisy = design.spec.verify.noise.output_std > 0
+    if (last > 0 and not noisy and certificate.convergence.asymptotic and 0 < distinct < eigenvalues.size
+            and final > 1.05 * rate):
         notes.append(f"The last per-trial ratio is {final:.4g} against the spectral radius {rate:.4g}: with a "
                      "block-triangular Toeplitz H each eigenvalue repeats once per sample (Jordan blocks), so the "
                      "norm ratio approaches rho only slowly, like rho (1 + p/k); the first learnable sample "
                      "contracts at rho from the first trial.")
-    if design.spec.verify.noise.output_std > 0:
+    if noisy:
         notes.append("Measurement noise is new in every trial: the error does not go to zero but to a "
                      "noise floor, so the prediction (noise-free) and the simulation part ways there.")
     return _section(f"verification-{index}", f"Verification on the {run.label}", paragraphs=paragraphs,

@@ -49,6 +49,7 @@ def error_norm_figure(
     rate: float | None = None,
     rate_label: str = "theory",
     ylabel: str = "error 2-norm",
+    lines: Mapping[str, float] | None = None,
 ) -> str:
     """Per-trial error norms against the trial index, on a logarithmic axis.
 
@@ -62,6 +63,10 @@ def error_norm_figure(
         ``||e_0|| * rate**k`` is drawn from the first series' trial-0 value.
     rate_label : str
         Legend prefix of the predicted line: ``"<rate_label>: rate 0.508 per trial"``.
+    lines : dict of str to float, optional
+        Further geometric lines ``||e_0|| * rate**k`` (legend ``"<label>: 0.508 per trial"``),
+        drawn dashed, dotted and dash-dotted in turn: e.g. the certified bound ``sigma``, the
+        asymptotic rate ``rho`` and the observed rate. NaN rates are left out.
     ylabel : str
         Label of the y axis (put the unit here if the norm has one).
 
@@ -80,10 +85,13 @@ def error_norm_figure(
     curves = {name: _vector(values, f"series[{name!r}]") for name, values in series.items()}
     first = next(iter(curves.values()))
     trials = max(len(values) for values in curves.values())
-    predicted = None
+    references = {}
     if rate is not None and first.size:
-        predicted = first[0] * float(rate) ** np.arange(trials)
-    floor = _log_floor(list(curves.values()) + ([predicted] if predicted is not None else []))
+        references[f"{rate_label}: rate {float(rate):.3g} per trial"] = first[0] * float(rate) ** np.arange(trials)
+    for label, value in (lines or {}).items():
+        if value is not None and np.isfinite(value) and first.size:
+            references[f"{label}: {float(value):.3g} per trial"] = first[0] * float(value) ** np.arange(trials)
+    floor = _log_floor(list(curves.values()) + list(references.values()))
 
     fig = Figure(figsize=FIGSIZE, layout="constrained")
     ax = fig.add_subplot()
@@ -92,17 +100,16 @@ def error_norm_figure(
         ax.plot(np.arange(len(values)), _for_log_axis(values, floor),
                 marker=SERIES_MARKERS[i % len(SERIES_MARKERS)], markersize=4 + 1.5 * (i > 0),
                 fillstyle="full" if i == 0 else "none", linewidth=1.2, label=name)
-    if predicted is not None:
-        ax.plot(np.arange(trials), _for_log_axis(predicted, floor), linestyle="--",
-                color="0.3", label=f"{rate_label}: rate {float(rate):.3g} per trial")
+    for (label, values), style in zip(references.items(), ("--", ":", "-.", (0, (1, 3)))):
+        ax.plot(np.arange(trials), _for_log_axis(values, floor), linestyle=style, color="0.3", label=label)
     ax.set_yscale("log")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("trial k")
     ax.set_ylabel(ylabel)
     ax.grid(True, which="major", alpha=0.6)
     ax.grid(True, which="minor", alpha=0.2)
-    if len(curves) > 1 or predicted is not None:
-        ax.legend()
+    if len(curves) > 1 or references:
+        ax.legend(loc="best", fontsize="small", framealpha=0.85)
     return figure_to_svg(fig)
 
 

@@ -16,6 +16,7 @@ Every refusal is a :class:`~optilc.errors.SpecError` with the key path where it 
 
 from __future__ import annotations
 
+import re
 import sys
 
 from optilc.errors import SpecError
@@ -57,6 +58,10 @@ def parse(text: str, source_path: str):
     return data
 
 
+#: Numbers with an exponent and no dot (``1e-4``, ``-2E3``, ``5.e2`` has a dot already): floats in YAML 1.2.
+EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$")
+
+
 def _yaml_error(error, source_path: str) -> SpecError:
     mark = getattr(error, "problem_mark", None)
     where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -82,6 +87,8 @@ def _loader():
         return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
 
     Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, construct_mapping)
+    # YAML 1.2's float rule: 1e-4 and 2E3 are numbers (YAML 1.1, pyyaml's default, wants a dot: 1.0e-4).
+    Loader.add_implicit_resolver("tag:yaml.org,2002:float", EXPONENT_FLOAT, list("-+0123456789."))
     return Loader
 
 

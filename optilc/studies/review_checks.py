@@ -287,7 +287,11 @@ def _chatter_cause(zeros) -> str:
 
 
 def _z(z: complex) -> str:
-    return f"{z.real:.3g}" if abs(z.imag) < 1e-9 * max(1.0, abs(z)) else f"{z.real:.3g} {'+-'[z.imag < 0]} {abs(z.imag):.3g}j"
+    """A zero as ``-0.967`` or ``0.5 + 0.2j``."""
+    z = complex(z)
+    if abs(z.imag) < 1e-9 * max(1.0, abs(z)):
+        return f"{z.real:.3g}"
+    return f"{z.real:.3g} {'-' if z.imag < 0 else '+'} {abs(z.imag):.3g}j"
 
 
 def feedback_findings(history, t) -> list:
