@@ -158,3 +158,15 @@ def test_gain_sweep_is_rho_and_the_2_norm_of_i_minus_eta_h():
         M = np.eye(12) - gain * lifted.H
         assert r == pytest.approx(abs(1 - gain * 0.5), abs=1e-14)  # triangular: eig = 1 - eta h_1
         assert s == pytest.approx(np.linalg.svd(M, compute_uv=False)[0], rel=1e-13)
+
+
+def test_report_rows_say_not_computed_and_why(example_loop):
+    from optilc.report.design_sections import _eta_rows
+
+    problem = LearningProblem(loop=example_loop, samples=20)
+    rows = _eta_rows(certify(NormOptimal(qe=1.0, s=1e-3), problem))
+    assert rows == [["admissible scalar eta (rho < 1, ||.||_2 < 1)", "not computed",
+                     "norm-optimal learning has no scalar gain: its update is fixed by the weights qe, s and r"]]
+    p_type = _eta_rows(certify(PType(eta=9.2), problem))
+    assert [row[0] for row in p_type] == ["admissible scalar eta (rho < 1)", "admissible scalar eta (||.||_2 < 1)"]
+    assert all(row[1].startswith("(0, ") and row[2] is None for row in p_type)

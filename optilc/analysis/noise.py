@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from optilc.analysis.blas_threads import blas_threads
 from optilc.analysis.lifted_iteration import block_triangular_eigenvalues, expand_gain
 from optilc.errors import DimensionError, SolverFailure, SpecError
 from optilc.models import lifted as lifted_model  # DENSE_LIMIT read at call time (tests lower it)
@@ -159,14 +160,16 @@ def noise_covariance(H, A, W, *, Q=None, block: tuple[int, int] | None = None) -
         name = "Q (I - A H)"
     if not (np.all(np.isfinite(M)) and np.all(np.isfinite(B))):
         raise SpecError("the learning iteration contains non-finite entries (check H, A and Q)")
-    rho = float(np.max(np.abs(block_triangular_eigenvalues(M, block[0]))))
+    with blas_threads(n_u):
+        rho = float(np.max(np.abs(block_triangular_eigenvalues(M, block[0]))))
     if not rho < 1.0:
         raise SpecError(
             f"no stationary noise covariance: the iteration matrix {name} has spectral radius "
             f"{rho:.6g} >= 1, so the input variance grows without bound from trial to trial; "
             "lower the learning gain (or check the assumed delay)")
-    sigma_u = _solve_lyapunov(M, B @ W @ B.T, rho)
-    sigma_e = H @ sigma_u @ H.T + W
+    with blas_threads(max(n_u, n_y)):  # Schur-based Lyapunov solve: small dense algebra
+        sigma_u = _solve_lyapunov(M, B @ W @ B.T, rho)
+        sigma_e = H @ sigma_u @ H.T + W
     sigma_e = 0.5 * (sigma_e + sigma_e.T)
     trace_w = float(np.trace(W))
     return NoiseCovariance(
