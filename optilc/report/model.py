@@ -221,10 +221,11 @@ def _summary_line(certificate, history, review) -> str:
                                               and f.model == "design model"), None)
     if rate is not None and rate.value is not None:
         trials += f" (observed rate {rate.value:.3g} per trial)"
-    stall = None if review is None else next((f for f in review.findings if f.check == "stall"
-                                               and f.model == "design model" and f.severity != "pass"), None)
-    if stall is not None:
-        trials += f", stalling at {stall.value:.3g} of trial 0"
+    from optilc.studies.review_signals import stall_point
+
+    at = stall_point(np.asarray(history.error_norm, dtype=float), 0.9)
+    if at is not None and history.error_norm[0] > 0:
+        trials += f", no longer falling from trial {at} at {history.error_norm[-1] / history.error_norm[0]:.3g} of trial 0"
     return "; ".join(parts) + "; " + trials + "."
 
 

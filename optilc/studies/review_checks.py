@@ -210,11 +210,14 @@ def stall_finding(norms: np.ndarray, model: str, history, assessment, certificat
                                             else "trial 0 has no error."))
     final = float(norms[-1] / norms[0])
     at = stall_point(norms, t.stall_ratio)
-    if final <= t.stall_fraction or at is None:
-        still = "" if at is not None or final <= t.stall_fraction else " and is still falling"
+    if at is None:
         return _finding("stall", "pass", final, t.stall_fraction, model,
-                        f"The last trial's error is {final:.3g} of trial 0's{still}.")
+                        f"The last trial's error is {final:.3g} of trial 0's and still falling.")
     reason, severity = _stall_reason(norms, history, assessment, certificate, noisy=noisy)
+    if final <= t.stall_fraction:
+        return _finding("stall", "pass", final, t.stall_fraction, model,
+                        f"The error stopped falling from trial {at} at {final:.3g} of trial 0's (norm "
+                        f"{norms[-1]:.4g}), below the {t.stall_fraction:.0%} threshold: {reason}")
     return _finding("stall", severity, final, t.stall_fraction, model,
                     f"The error stalls at {final:.3g} of trial 0's (norm {norms[-1]:.4g}) from trial {at}: {reason}")
 
@@ -244,7 +247,7 @@ def _stall_reason(norms, history, assessment, certificate, *, noisy: bool) -> tu
     if unlearnable > 0.5 * final:
         return (f"the first {certificate.delay} samples (before the delay) cannot be changed by learning "
                 f"(their error norm is {unlearnable:.4g}).", "warn")
-    return "optilc does not know why (model mismatch or unmodelled dynamics are likely).", "warn"
+    return "optilc does not know why.", "warn"
 
 
 # --- inputs ------------------------------------------------------------------------------------
@@ -267,20 +270,25 @@ def chatter_findings(history, zeros, certificate, t) -> list:
         return [_finding("input_chatter", "pass", share, t.chatter_share_warn, "design model",
                          f"{share:.1%} of the {name} signal's energy lies above half the Nyquist frequency "
                          f"(slope changes sign at {flips:.0%} of samples).")]
-    cause = _chatter_cause(zeros)
+    cause = _chatter_cause(zeros, certificate)
     return [_finding("input_chatter", severity, share, t.chatter_share_warn, "design model",
                      f"{share:.0%} of the {name} signal's energy lies above half the Nyquist frequency and its slope "
                      f"changes sign at {flips:.0%} of samples: {cause} Remedies: a Q-filter (low-pass) on the "
                      "update, a longer assumed delay, or a lower target bandwidth / larger input weight.")]
 
 
-def _chatter_cause(zeros) -> str:
+def _chatter_cause(zeros, certificate) -> str:
+    """The likely cause of a chattering input: the assumed delay, a sampling zero, a non-minimum-phase zero."""
+    if certificate.delay > certificate.relative_degree:
+        return (f"the assumed delay {certificate.delay} exceeds the relative degree {certificate.relative_degree}, "
+                "so the law learns from samples the input does not reach first.")
     if zeros is None or not zeros.computed:
         return "the law likely inverts a zero of the design map (its zeros were not computed)."
-    negative = [z for z in zeros.zeros if z.real < 0 and abs(z) >= 0.5]
+    real = [z for z in zeros.zeros if abs(z.imag) <= 1e-9 * max(1.0, abs(z))]
+    sampling = [z for z in real if z.real < 0 and abs(z) >= 0.5]
     outside = [z for z in zeros.zeros if abs(z) > 1]
-    if negative:
-        return f"the law inverts the sampling zero at z = {_z(negative[0])} of the discrete design map."
+    if sampling:
+        return f"the law inverts the sampling zero at z = {_z(sampling[0])} of the discrete design map."
     if outside:
         return f"the law inverts the non-minimum-phase zero at z = {_z(outside[0])}."
     return "the law amplifies the design map's high-frequency gain (no zero near z = -1 or outside the circle)."
