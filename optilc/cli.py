@@ -127,7 +127,7 @@ def _schema() -> int:
     from optilc.spec.document import DesignSpec
 
     schema = DesignSpec.model_json_schema()
-    for internal in ("source_path", "sha256"):
+    for internal in ("source_path", "sha256", "source_text"):
         schema.get("properties", {}).pop(internal, None)
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["title"] = "optilc design spec"

@@ -147,3 +147,18 @@ def test_the_shipped_prefilter_design_is_not_rejected(tmp_path, capsys):
     review = json.loads((out / "summary.json").read_text())["review"]
     assert review["verdict"] in ("accept", "warn")
     assert {f["severity"] for f in review["findings"] if f["check"] == "input_chatter"} == {"pass"}
+
+
+def test_the_page_holds_no_python_reprs_and_embeds_its_spec(counterexample):
+    import html
+    import re
+
+    _, out = counterexample
+    page = (out / "report.html").read_text()
+    text = html.unescape(re.sub(r"<[^>]+>", " ", re.sub(r"<svg.*?</svg>", "", page, flags=re.S)))
+    spec_text = (DESIGNS / "counterexample_prefilter_chatter.yaml").read_text()
+    assert spec_text.strip() in html.unescape(page)  # the YAML, collapsed in a <details>
+    body = text.replace(spec_text, "")
+    for pattern in (r"\bNone\b", r"\bnan\b", r"array\(", r"\{'", r"\[\[", r"\d\.\d{9,}", r"n/a"):
+        assert not re.search(pattern, body), f"{pattern} in the page: {re.search(pattern, body)}"
+    assert "1 / (s^2 + 2 s - 3)" in body  # transfer functions with parentheses

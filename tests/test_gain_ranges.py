@@ -161,7 +161,7 @@ def test_gain_sweep_is_rho_and_the_2_norm_of_i_minus_eta_h():
 
 
 def test_report_rows_say_not_computed_and_why(example_loop):
-    from optilc.report.design_sections import _eta_rows
+    from optilc.report.certificate_section import _eta_rows
 
     problem = LearningProblem(loop=example_loop, samples=20)
     rows = _eta_rows(certify(NormOptimal(qe=1.0, s=1e-3), problem))

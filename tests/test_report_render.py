@@ -159,6 +159,7 @@ def _context() -> dict:
             "spec_sha256": "ab" * 32,
             "spec_path": "designs/demo.toml",
             "libraries": {"numpy": "2.0.0", "scipy": "1.14.0"},
+            "spec_text": "name: demo\nplant: {kind: transfer_function}\n",
         },
         "review": {"verdict": "warn", "word": "WARN", "meaning": "read the findings",
                    "deciding": ["stall (design model): the error stalls at 0.1 of trial 0's"]},

@@ -20,6 +20,7 @@ every key below is required (a missing one raises :class:`jinja2.UndefinedError`
         "spec_sha256": str,                  # hex digest of the spec file's bytes
         "spec_path": str,
         "libraries": {name: version_str},    # shown in a collapsible <details>, in dict order
+        "spec_text": str,                    # the spec's YAML, shown collapsed
       },
       "review": None | {                     # the verdict box at the top (None: "not reviewed")
         "verdict": "accept" | "warn" | "reject", "word": str, "meaning": str,

@@ -15,9 +15,9 @@ from importlib import metadata
 import numpy as np
 
 from optilc._version import __version__
+from optilc.report.certificate_section import certificate_section
 from optilc.report.design_sections import (
     _active_constraints,
-    _certificate_section,
     _design_section,
     _drawn_section,
     _drawn_summary,
@@ -117,7 +117,7 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
 
     sections = [
         _design_section(design),
-        _certificate_section(design, certificate, figures),
+        certificate_section(design, certificate, figures),
         *[_verification_section(design, certificate, run, figures, index) for index, run in enumerate(runs)],
     ]
     summary["design"]["structure"] = design.loop.structure
@@ -197,7 +197,8 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         "title": f"optilc design report: {spec.name}",
         "review": None if review is None else review_headline(review),
         "header": {"optilc_version": __version__, "date": date, "spec_name": spec.name,
-                   "spec_sha256": spec.sha256, "spec_path": spec.source_path, "libraries": versions},
+                   "spec_sha256": spec.sha256, "spec_path": spec.source_path, "libraries": versions,
+                   "spec_text": spec.source_text or "not recorded (the spec was built in Python, not read from YAML)"},
         "summary_line": summary_line,
         "sections": sections,
     }

@@ -69,6 +69,8 @@ class DesignSpec(SpecModel):
     # Provenance, filled by load(): not spec keys.
     source_path: str = Field(default="<string>", exclude=True)
     sha256: str = Field(default="", exclude=True)
+    #: The YAML text as it was read (embedded in the report, so the page alone reproduces its design).
+    source_text: str = Field(default="", exclude=True)
 
     @property
     def dt(self) -> float:

@@ -85,7 +85,8 @@ def loads(text: str, *, source_path: str = "<string>", sha256: str | None = None
         raise SpecError(f"unknown key {key!r}", path=key)
     sha256 = sha256 or hashlib.sha256(text.encode("utf-8")).hexdigest()
     try:
-        spec = DesignSpec.model_validate({**data, "source_path": source_path, "sha256": sha256})
+        spec = DesignSpec.model_validate({**data, "source_path": source_path, "sha256": sha256,
+                                           "source_text": text})
     except ValidationError as error:
         raise SpecError(_format_errors(error)) from None
     _check_semantics(spec)
