@@ -159,7 +159,7 @@ def _design(args) -> int:
     from optilc import analysis, design, report, spec, studies
 
     started = time.perf_counter()
-    progress = (lambda message: None) if args.quiet else (lambda message: _say(f"optilc: {message}"))
+    progress = (lambda message: None) if args.quiet else _timed_progress()
     loaded = spec.load(args.spec)
     out_dir = Path(args.out) if args.out else Path("reports") / loaded.name
     report.check_output(out_dir, force=args.force)
@@ -221,6 +221,23 @@ def _design(args) -> int:
     return EXIT_OK
 
 
+def _timed_progress():
+    """A progress printer that adds the step's time, ``[2.31 s]``, when it took more than a second.
+
+    A step is what ran since the previous line (building and synthesis, the certificate, each run,
+    each study, writing the report).
+    """
+    last = [time.perf_counter()]
+
+    def progress(message: str) -> None:
+        now = time.perf_counter()
+        took = now - last[0]
+        last[0] = now
+        _say(f"optilc: {message}" + (f" [{took:.2f} s]" if took > 1.0 else ""))
+
+    return progress
+
+
 def _verdict_line(review) -> str:
     """``optilc: verdict: reject (input_chatter: ...; feedback_growth: ...)``, printed even with --quiet."""
     deciding = "; ".join(f"{f.check} on the {f.model}: {f.message}" for f in review.deciding)
@@ -248,8 +265,13 @@ def _certificate_progress(certificate, progress) -> None:
         progress(f"certificate: {convergence.method} argument (no lifted model)"
                  if convergence.method != "none" else "certificate: none for this law")
         return
-    progress(f"certificate: spectral radius {certificate.spectral_radius:.4g}, max singular value "
-             f"{certificate.max_singular_value:.4g}")
+    nominal = certificate.nominal or convergence
+    line = (f"certificate: spectral radius {nominal.spectral_radius:.4g}, max singular value "
+            f"{nominal.max_singular_value:.4g} on the design model")
+    if certificate.per_plant:
+        line += (f"; worst of the plant set ({certificate.plants} plants): {certificate.spectral_radius:.4g}, "
+                 f"{certificate.max_singular_value:.4g}")
+    progress(line)
     iteration = certificate.parameter_iteration
     if iteration is not None and iteration.basis_rank < iteration.basis_columns:
         progress(f"warning: the basis Psi is rank-deficient (rank {iteration.basis_rank} of "

@@ -33,6 +33,8 @@ REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "designs" / "example_5_1.yaml"
 TEXT = EXAMPLE.read_text(encoding="utf-8")
 REPORT_FILES = ("report.html", "summary.json")
+#: What --quiet still prints: the design review's verdict, one line.
+VERDICT_LINE = r"optilc: verdict: (accept|warn|reject) \(.*\)\n"
 TIMEOUT = 120  # s, a safety net against a hung run, not a performance assertion
 
 
@@ -220,7 +222,7 @@ def test_default_output_directory(tmp_path):
     out = tmp_path / "reports" / "example-5-1"
     assert sorted(p.name for p in out.iterdir()) == sorted(REPORT_FILES)
     assert json.loads((out / "summary.json").read_text())["verification"]["trials"] == 2
-    assert result.stderr == ""  # --quiet
+    assert re.fullmatch(VERDICT_LINE, result.stderr)  # --quiet: the verdict line only
 
 
 def test_force_replaces_the_report_and_keeps_other_files(tmp_path):
@@ -381,7 +383,7 @@ def test_main_design_returns_the_exit_codes(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     spec = write_spec(tmp_path, SHORT)
     assert cli.main(["design", str(spec), "--out", "OUT", "--quiet"]) == 0
-    assert capsys.readouterr().err == ""
+    assert re.fullmatch(VERDICT_LINE, capsys.readouterr().err)
     before = snapshot(tmp_path / "OUT")
     assert cli.main(["design", str(spec), "--out", "OUT"]) == 2
     assert "--force" in capsys.readouterr().err
@@ -502,7 +504,7 @@ def test_every_design_in_designs_validates_and_designs(design, tmp_path):
     made = subprocess.run([optilc, "design", str(design), "--out", str(out), "--quiet"],
                           capture_output=True, text=True, timeout=300)
     assert made.returncode == 0, made.stderr
-    assert made.stdout == "" and made.stderr == ""
+    assert made.stdout == "" and re.fullmatch(VERDICT_LINE, made.stderr)
     summary = json.loads((out / "summary.json").read_text())
     assert len(summary["verification"]["error_norm"]) == summary["verification"]["trials"] + 1
     assert summary["verification"]["error_norm"][-1] < summary["verification"]["error_norm"][0]
