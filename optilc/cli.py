@@ -67,7 +67,27 @@ def _parser() -> argparse.ArgumentParser:
     for command in (design, validate):
         command.add_argument("--allow-dir", metavar="DIR", action="append", default=[],
                              help="a folder besides the spec's own that its CSV files may come from (repeatable)")
+        command.add_argument("--max-memory", metavar="GIB", type=_positive, default=None,
+                             help="memory a design may plan to use (default: half of the available memory)")
+        command.add_argument("--max-time", metavar="MINUTES", type=_positive, default=None,
+                             help="estimated time a design may take (default: 5 minutes)")
     return parser
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return value
+
+
+def _budget(args):
+    from optilc.design.limits import Budget
+
+    return Budget.of(max_memory_gib=args.max_memory, max_minutes=args.max_time)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -145,12 +165,12 @@ def _validate(args) -> int:
     from optilc import design, spec
 
     loaded = spec.load(args.spec)
-    built = design.build(loaded, allow_dirs=args.allow_dir)
+    built = design.build(loaded, allow_dirs=args.allow_dir, budget=_budget(args))
     names = [built.law.name] + [law.name for _, _, law, _ in design.compared_laws(built)]
     plant = built.loop.plant
     what = f"{plant.arm.n}-link arm, " if hasattr(plant, "arm") else ""
     _say(f"optilc: {args.spec} is a valid spec ({loaded.name}: {what}{', '.join(names)} learning, "
-         f"{built.samples} samples, {loaded.verify.trials} trials)")
+         f"{built.samples} samples, {loaded.verify.trials} trials; designing takes {design.estimate(loaded).summary()})")
     return EXIT_OK
 
 
@@ -163,9 +183,12 @@ def _design(args) -> int:
     loaded = spec.load(args.spec)
     out_dir = Path(args.out) if args.out else Path("reports") / loaded.name
     report.check_output(out_dir, force=args.force)
+    estimate = design.estimate(loaded)
+    if estimate.seconds > 20:
+        progress(f"estimate: {estimate.summary()} (--max-memory, --max-time: docs/spec.md, 'Size limits')")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
-        built = design.build(loaded, allow_dirs=args.allow_dir)
+        built = design.build(loaded, allow_dirs=args.allow_dir, budget=_budget(args))
     for warning in caught:
         progress(f"warning: {warning.message}")
     problem = built.problem()
@@ -175,6 +198,8 @@ def _design(args) -> int:
     _certificate_progress(certificate, progress)
     zeros = analysis.design_zeros(built.loop)
     _zeros_progress(zeros, built.law.name, progress)
+    frequency = analysis.frequency_view(built.law, problem,
+                                        plants=built.plant_set.drawn if built.plant_set is not None else ())
     runs, seconds = [], []
     loops = [("design model", None)] + ([("actual plant", built.actual_loop)] if built.actual_loop else [])
     for label, actual in loops:
@@ -212,7 +237,7 @@ def _design(args) -> int:
                                    noisy=_noisy(loaded, problem))
     model = report.build(built, certificate, runs, generalisation=generalised, drawn=drawn, noise=noise,
                          delay_study=delays, identification=identified, schemes=schemes, gain_bounds=bounds,
-                         trajectory_iterations=along, robot=robot, review=review)
+                         trajectory_iterations=along, robot=robot, review=review, frequency=frequency)
     written = report.write(model, out_dir, force=args.force)
     progress(f"wrote {', '.join(str(p) for p in written)} in {time.perf_counter() - started:.2f} s")
     _say(_verdict_line(review))

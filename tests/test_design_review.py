@@ -162,3 +162,29 @@ def test_the_page_holds_no_python_reprs_and_embeds_its_spec(counterexample):
     for pattern in (r"\bNone\b", r"\bnan\b", r"array\(", r"\{'", r"\[\[", r"\d\.\d{9,}", r"n/a"):
         assert not re.search(pattern, body), f"{pattern} in the page: {re.search(pattern, body)}"
     assert "1 / (s^2 + 2 s - 3)" in body  # transfer functions with parentheses
+
+
+def test_frequency_view_is_the_symbol_of_the_lifted_iteration():
+    # For a Toeplitz iteration I - eta H the symbol's peak max_w |1 - eta P(e^jw)| bounds ||I - eta H||_2 from
+    # above (a finite section of a Toeplitz operator) and approaches it as N grows: Example 5.1 (N = 59)
+    # has ||M||_2 = 0.5728 (summary.json) and a peak within 0.1 % of it.
+    from optilc.analysis.frequency_view import frequency_view
+
+    built = design.build(spec.load(DESIGNS / "example_5_1.yaml"))
+    problem = built.problem()
+    view = frequency_view(built.law, problem)
+    sigma = analysis.certify(built.law, problem).max_singular_value
+    assert view.computed and sigma <= view.peak["design model"] + 1e-12
+    assert view.peak["design model"] == pytest.approx(sigma, rel=1e-3)
+    # At w = 0 the factor is |1 - eta sum_k h_{d+k}|, the trial's DC gain read from the Markov parameters.
+    lifted = problem.lifted(1)
+    dc = abs(1 - 9.2 * lifted.markov_range(1, lifted.samples)[:, 0, 0].sum())
+    assert view.curves["design model"][0] == pytest.approx(dc, rel=1e-12)
+
+
+def test_frequency_view_says_why_it_is_not_computed_for_mimo():
+    from optilc.analysis.frequency_view import frequency_view
+
+    built = design.build(spec.load(DESIGNS / "robust_mimo_2x2.yaml"))
+    view = frequency_view(built.law, built.problem())
+    assert not view.computed and "MIMO" in view.reason

@@ -3,6 +3,7 @@ from recorded data, gain bounds and linearisations of non-linear loops."""
 
 from optilc.analysis.along_trials import TrajectoryIterations, trajectory_iterations
 from optilc.analysis.certificate import Certificate, ParameterIteration, certify, parameter_iteration
+from optilc.analysis.frequency_view import FrequencyView, frequency_view
 from optilc.analysis.lifted_iteration import (
     Convergence,
     EtaRange,
@@ -27,8 +28,8 @@ from optilc.analysis.zeros import DesignZeros, design_zeros
 from optilc.models.lifted import DENSE_LIMIT
 
 __all__ = [
-    "DENSE_LIMIT", "Certificate", "Convergence", "DesignZeros", "EtaRange", "GainBounds", "MarkovEstimate",
-    "NewtonCertificate", "design_zeros",
+    "DENSE_LIMIT", "Certificate", "Convergence", "DesignZeros", "EtaRange", "FrequencyView", "GainBounds", "MarkovEstimate",
+    "NewtonCertificate", "design_zeros", "frequency_view",
     "NoiseCovariance", "ParameterIteration", "TrajectoryIterations", "ar1_covariance",
     "block_triangular_eigenvalues", "certify", "condition_number", "conditioning", "convergence",
     "convolution_regressor", "deadbeat_gain", "estimate_markov", "eta_range", "expand_gain", "fixed_point",

@@ -26,7 +26,7 @@ def _energy_certificate_section(design, certificate) -> dict:
                              "rows": rows}])
 
 
-def certificate_section(design, certificate, figures) -> dict:
+def certificate_section(design, certificate, figures, *, frequency=None) -> dict:
     c = certificate.convergence
     if c.domain == "energy":
         return _energy_certificate_section(design, certificate)
@@ -70,10 +70,29 @@ def certificate_section(design, certificate, figures) -> dict:
     if certificate.delay != certificate.relative_degree:
         notes.append(f"The law assumes delay {certificate.delay} but the design model's relative degree is "
                      f"{certificate.relative_degree}.")
-    return _section("certificate", "Certificate", paragraphs=[certificate.statement], notes=notes,
+    paragraphs = [certificate.statement]
+    if frequency is not None and frequency.computed:
+        figs.append(_frequency_figure(frequency, figures, design.loop.dt))
+    elif frequency is not None:
+        paragraphs.append(f"Frequency-domain view |Q (1 - L P)|: not computed ({frequency.reason}).")
+    return _section("certificate", "Certificate", paragraphs=paragraphs, notes=notes,
                     tables=[{"caption": _certificate_caption(c),
                              "columns": ["quantity", "value", "verdict"], "rows": rows}],
                     figures=figs)
+
+
+def _frequency_figure(frequency, figures, dt: float) -> dict:
+    """|Q (1 - L P)| against frequency for the design model and the drawn plants, with the bound 1."""
+    peaks = frequency.peak
+    worst = max(peaks, key=peaks.get)
+    models = "design model" + (f" and {len(peaks) - 1} drawn plants" if len(peaks) > 1 else "")
+    return {"title": f"Frequency-domain view |Q(e^jw) (1 - L(e^jw) P(e^jw))| ({models})",
+            "svg": figures.gain_sweep_figure(frequency.frequencies / (2 * np.pi * dt), frequency.curves,
+                                             xlabel="frequency [Hz]", ylabel="|Q (1 - L P)| per trial"),
+            "caption": f"The per-trial factor of each frequency of a long trial (ILC-NOTES sections 3-4), below 1 "
+                       f"everywhere for convergence of the infinite-length trial; largest {peaks[worst]:.4g} "
+                       f"({worst}). The lifted numbers above are the finite-N proof; this is the frequency "
+                       "picture beside them (the Nyquist frequency is at the right end)."}
 
 
 def _certificate_caption(c) -> str:

@@ -69,7 +69,7 @@ class Verification:
 def build(design, certificate, runs: list[Verification], *, date: str | None = None,
           generalisation: tuple = (), drawn: tuple = (), noise=None, delay_study=None,
           identification=None, schemes=None, gain_bounds=None, trajectory_iterations=None,
-          robot=None, review=None) -> ReportModel:
+          robot=None, review=None, frequency=None) -> ReportModel:
     """Assemble the report of one design.
 
     Parameters
@@ -104,6 +104,10 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
     trajectory_iterations : TrajectoryIterations or None
         The linear law's iteration linearised along those trials
         (:func:`optilc.analysis.along_trials.trajectory_iterations`).
+    frequency : FrequencyView or None
+        ``|Q (1 - L P)|`` of a SISO LTI law on the design model and the drawn plants
+        (:func:`optilc.analysis.frequency_view`): a figure in the certificate section and
+        ``design.certificate.frequency_view`` in summary.json (None: not computed).
     review : Review or None
         The design review (:func:`optilc.studies.review_design`): the verdict box at the top, the
         findings section, and ``review`` in summary.json. None: the page says the design was not
@@ -117,10 +121,13 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
 
     sections = [
         _design_section(design),
-        certificate_section(design, certificate, figures),
+        certificate_section(design, certificate, figures, frequency=frequency),
         *[_verification_section(design, certificate, run, figures, index) for index, run in enumerate(runs)],
     ]
     summary["design"]["structure"] = design.loop.structure
+    summary["design"]["certificate"]["frequency_view"] = plain(
+        None if frequency is None else {"computed": frequency.computed, "reason": frequency.reason,
+                                        "peak": frequency.peak})
     if design.loop.structure == "prefilter":
         prefilter = _prefilter_summary(design)
         summary["design"]["prefilter"] = plain(prefilter)
