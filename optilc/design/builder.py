@@ -10,9 +10,10 @@ from __future__ import annotations
 import numpy as np
 
 import optilc.laws
-from optilc.design import plants, robot
+from optilc.design import limits, plants, robot
 from optilc.design.built import Design
 from optilc.design.input_files import InputFiles
+from optilc.design.limits import Budget
 from optilc.design.signals import _read_csv_matrix, signal_array
 from optilc.errors import SpecError
 from optilc.laws import LearningLaw, LiftedMatrix, PType
@@ -23,7 +24,7 @@ __all__ = ["build", "build_law", "compared_laws", "law_of", "synthesise_law"]
 
 
 def build(spec, *, variables: dict[str, float] | None = None, reference_scale: float = 1.0,
-          allow_dirs=()) -> Design:
+          allow_dirs=(), budget: Budget | None = None) -> Design:
     """Build plants, loop, law and signals of a validated :class:`~optilc.spec.DesignSpec`.
 
     Parameters
@@ -36,12 +37,18 @@ def build(spec, *, variables: dict[str, float] | None = None, reference_scale: f
     allow_dirs : sequence of path-like
         Folders besides the spec's own that its CSV files may come from
         (:class:`~optilc.design.input_files.InputFiles`; the CLI's ``--allow-dir``).
+    budget : Budget, optional
+        Memory and time the design may plan to use (default: :meth:`Budget.of` this machine);
+        a spec whose :func:`~optilc.design.limits.estimate` passes it is refused before anything
+        is allocated (the CLI's ``--max-memory`` and ``--max-time``).
 
     Raises
     ------
     SpecError
-        With the key path, for anything that only shows once the parts are built.
+        With the key path, for anything that only shows once the parts are built, and for a
+        spec above the size limits.
     """
+    limits.check(spec, budget)
     if spec.plant.kind == "planar_manipulator":
         if variables or reference_scale != 1.0:
             raise SpecError("generalisation studies are for parameterised laws, not robot designs",

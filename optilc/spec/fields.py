@@ -20,7 +20,10 @@ from optilc.errors import SpecError
 from optilc.spec import expressions as expr
 from optilc.spec.expressions import from_roots
 
-__all__ = ["CsvSignal", "SpecModel"]
+__all__ = ["MAX_ORDER", "CsvSignal", "SpecModel"]
+
+#: States of a plant or controller, and so the degree of a polynomial (docs/spec.md, "Size limits").
+MAX_ORDER = 200
 
 
 # ---------------------------------------------------------------------------------------------
@@ -76,6 +79,9 @@ def _polynomial(value: Any) -> tuple[float, ...]:
         roots = value["roots"]
         if not isinstance(roots, (list, tuple)):
             raise PydanticCustomError("polynomial", "roots: expected a list of numbers")
+        if len(roots) > MAX_ORDER:
+            raise PydanticCustomError("order", "roots: expected at most {limit} roots (the plant-order limit), "
+                                      "got {count}; give a reduced model", {"limit": MAX_ORDER, "count": len(roots)})
         parsed = []
         for root in roots:
             if isinstance(root, str):
@@ -96,6 +102,10 @@ def _polynomial(value: Any) -> tuple[float, ...]:
     if not isinstance(value, (list, tuple)) or not value:
         raise PydanticCustomError("polynomial", "expected a non-empty list of coefficients or {form}",
                                   {"form": "{roots: [...], gain: number}"})
+    if len(value) > MAX_ORDER + 1:
+        raise PydanticCustomError("order", "expected at most {limit} coefficients (the plant-order limit {order}), "
+                                  "got {count}; give a reduced model",
+                                  {"limit": MAX_ORDER + 1, "order": MAX_ORDER, "count": len(value)})
     coefficients = tuple(_coefficient(v) for v in value)
     if not any(isinstance(c, str) or c != 0 for c in coefficients):
         raise PydanticCustomError("polynomial", "expected at least one non-zero coefficient")
