@@ -31,6 +31,7 @@ task:
 # frequency grid for |1 - L T| as small as possible: T is low-pass with a small first Markov
 # parameter (h_1 = 0.11), for which a P-type gain converges only slowly or non-monotonically.
 learning: {law: fir, taps_before: 20, taps_after: 20}
+units: {time: s, outputs: m, inputs: N}
 verify:
   trials: 15
   # The same loop around a plant whose unstable pole is 10 % faster (1.1/s): the pre-filter

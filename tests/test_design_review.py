@@ -188,3 +188,20 @@ def test_frequency_view_says_why_it_is_not_computed_for_mimo():
     built = design.build(spec.load(DESIGNS / "robust_mimo_2x2.yaml"))
     view = frequency_view(built.law, built.problem())
     assert not view.computed and "MIMO" in view.reason
+
+
+def test_units_label_the_axes_and_a_wrong_count_is_refused():
+    from optilc.errors import SpecError
+    from optilc.report.design_sections import _axis_names
+
+    built = design.build(spec.load(DESIGNS / "prefilter_unstable.yaml"))  # units: {time: s, outputs: m, inputs: N}
+    history = built.run()
+    names = _axis_names(built, history)
+    assert names["output"] == ["output [m]"] and names["error"] == ["error e [m]"]
+    assert names["norm"] == "error 2-norm [m]" and names["time"] == "s"
+    assert names["input"] is None  # pre-filter: rho (m) and u (N) share the axes
+    text = (DESIGNS / "example_5_1.yaml").read_text() + "units: {outputs: m, inputs: [N, N m]}\n"
+    with pytest.raises(SpecError, match=r"^units\.inputs: expected one unit, or a list of 1 .*got a list of 2"):
+        design.build(spec.loads(text))
+    with pytest.raises(SpecError, match=r"^units\.outputs: expected a unit of 1-20 letters"):
+        spec.loads((DESIGNS / "example_5_1.yaml").read_text() + "units: {outputs: '<b>m</b>'}\n")

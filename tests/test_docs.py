@@ -175,7 +175,7 @@ def _walk(annotation, models: list, literals: set) -> None:
 def _schema():
     models, literals = [], set()
     _walk(spec.DesignSpec, models, literals)
-    keys = {name for model in models for name in model.model_fields} - {"source_path", "sha256"}
+    keys = {name for model in models for name in model.model_fields} - {"source_path", "sha256", "source_text"}
     return models, keys, literals
 
 

@@ -56,6 +56,9 @@ class Design:
     trajectory: object | None = None
     files: object | None = None
 
+    def __post_init__(self):
+        _check_units(self.spec, self.loop)
+
     @property
     def trials(self) -> int:
         return self.spec.verify.trials
@@ -83,3 +86,15 @@ class Design:
 
         return run(self.loop, self.law if law is None else law, trials=self.trials, actual=actual,
                    progress=progress, **self.task_signals())
+
+
+def _check_units(spec, loop) -> None:
+    """A list of units under ``units.outputs`` / ``units.inputs`` has one entry per channel."""
+    from optilc.errors import SpecError
+
+    units = getattr(spec, "units", None)
+    for key, channels in (("outputs", loop.ny), ("inputs", loop.nu)):
+        value = None if units is None else getattr(units, key)
+        if value is not None and len(value) not in (1, channels):
+            raise SpecError(f"expected one unit, or a list of {channels} (one per {key[:-1]} channel), got a list of "
+                            f"{len(value)}", path=f"units.{key}")

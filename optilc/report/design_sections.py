@@ -164,6 +164,19 @@ def _short(value) -> str:
     return str(value)
 
 
+def _axis_names(design, history) -> dict:
+    """Axis labels with the spec's ``units``: output, error and input channel names, the norm, the time unit."""
+    units = design.spec.units
+    ny = history.reference.shape[1]
+    outputs = units.labels("output", ny)
+    single = units.outputs[0] if units.outputs is not None and len(set(units.outputs)) == 1 else None
+    return {"output": outputs, "time": units.time,
+            "error": None if outputs is None else [name.replace("output", "error e", 1) for name in outputs],
+            # In the pre-filter structure the learned rho (output units) and u share the axes: no unit.
+            "input": None if design.loop.structure == "prefilter" else units.labels("input", design.loop.nu),
+            "norm": "error 2-norm" + (f" [{single}]" if single else "")}
+
+
 def _error_curves(history) -> dict:
     """e(t) of trial 0, a middle trial and the last trial (fewer when there are fewer trials)."""
     last = len(history.trials) - 1
@@ -399,21 +412,25 @@ def _verification_section(design, certificate, run: Verification, figures, index
     # (rate is None for certificates without a lifted model: no geometric-decay line is drawn.)
     rate = certificate.spectral_radius if np.isfinite(certificate.spectral_radius) else None
     last = len(h.trials) - 1
+    names = _axis_names(design, h)
     figs = [
         {"title": f"Error norm per trial ({run.label})", "svg": figures.error_norm_figure(
             {f"simulated ({run.label})": h.error_norm, _prediction_label(design.law): a.predicted_error_norm},
-            lines=_rate_lines(certificate, run.label, h.error_norm)),
+            lines=_rate_lines(certificate, run.label, h.error_norm), ylabel=names["norm"]),
          "caption": f"2-norm of the trial error on the {run.label} (log scale). Dashed: the certified bound "
                     "sigma^k of the design model where ||M||_2 < 1 (every trial must stay under it); dotted: "
                     "rho^k, the asymptotic rate (not a bound); dash-dotted: the observed per-trial rate."},
-        {"title": "Reference and output", "svg": figures.tracking_figure(
-            h.t, h.reference, {"trial 0": h.trials[0].y, f"trial {last}": h.trials[-1].y}),
+        {"title": f"Reference and output ({run.label})", "svg": figures.tracking_figure(
+            h.t, h.reference, {"trial 0": h.trials[0].y, f"trial {last}": h.trials[-1].y},
+            channel_names=names["output"], time_unit=names["time"]),
          "caption": "Reference (dashed) and plant output in the first and the last trial."},
         {"title": f"Error e(t) in the first, a middle and the last trial ({run.label})",
-         "svg": figures.inputs_figure(h.t, _error_curves(h), ylabel="error e = r - y"),
+         "svg": figures.inputs_figure(h.t, _error_curves(h), ylabel="error e = r - y", channel_names=names["error"],
+                                      time_unit=names["time"]),
          "caption": f"Tracking error against time on the {run.label}: where in the trial the error is, and what "
                     "learning leaves of it (the samples before the assumed delay cannot change)."},
-        {"title": "Inputs of the last trial", "svg": figures.inputs_figure(h.t, _input_curves(design, h, last)),
+        {"title": f"Inputs of the last trial ({run.label})", "svg": figures.inputs_figure(
+            h.t, _input_curves(design, h, last), channel_names=names["input"], time_unit=names["time"]),
          "caption": ("Learned feed-forward and remaining feedback input." if design.loop.structure != "prefilter"
                      else "Learned set-point correction rho and the plant input K makes of it.")
          + (" With actuator limits, the input the actuator applied to the plant is drawn too."

@@ -7,11 +7,13 @@ which hold one nested section.
 
 from __future__ import annotations
 
+import re
 import typing
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Literal, Optional
 
-from pydantic import Field
+from pydantic import BeforeValidator, Field
+from pydantic_core import PydanticCustomError
 
 from optilc.spec.fields import SpecModel
 from optilc.spec.learning import (
@@ -41,7 +43,50 @@ from optilc.spec.verify import (
     VertexSet,
 )
 
-__all__ = ["DesignSpec"]
+__all__ = ["DesignSpec", "UnitsSpec"]
+
+_UNIT = re.compile(r"^[A-Za-z0-9 /^*.%()_-]{1,20}$")
+
+
+def _unit(value):
+    """A unit as text for an axis label: ``m``, ``rad/s``, ``N m``, ``degC``."""
+    if not isinstance(value, str) or not _UNIT.match(value):
+        raise PydanticCustomError("unit", "expected a unit of 1-20 letters, digits, spaces or / ^ * . % ( ) _ -")
+    return value
+
+
+def _units(value):
+    """One unit for every channel (text), or a list of units, one per channel: a tuple either way."""
+    if value is None:
+        return None
+    values = [value] if isinstance(value, str) else value
+    if not isinstance(values, (list, tuple)) or not values:
+        raise PydanticCustomError("unit", "expected a unit, or a list of units (one per channel)")
+    return tuple(_unit(v) for v in values)
+
+
+UnitText = Annotated[str, BeforeValidator(_unit)]
+Units = Annotated[Optional[tuple[str, ...]], BeforeValidator(_units)]
+
+
+class UnitsSpec(SpecModel):
+    """Units on the report's axes: labels only, optilc computes with the numbers as given."""
+
+    #: The unit of dt and t (the spec's times are in this unit).
+    time: UnitText = "s"
+    #: One unit for every output, or one per output channel.
+    outputs: Units = None
+    #: One unit for every plant input, or one per input channel.
+    inputs: Units = None
+
+    def labels(self, kind: str, channels: int) -> list[str] | None:
+        """Axis labels ``["output [m]"]`` / ``["input 1 [N]", "input 2 [N m]"]``, or None without units."""
+        units = self.outputs if kind == "output" else self.inputs
+        if units is None:
+            return None
+        units = units * channels if len(units) == 1 else units
+        names = [kind] if channels == 1 else [f"{kind} {j + 1}" for j in range(channels)]
+        return [f"{name} [{unit}]" for name, unit in zip(names, units)]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -65,6 +110,8 @@ class DesignSpec(SpecModel):
     compare: tuple[LearningSpec, ...] | None = None
     uncertainty: UncertaintySpec | None = None
     verify: VerifySpec = VerifySpec()
+    #: Units on the report's axes (labels only).
+    units: UnitsSpec = UnitsSpec()
 
     # Provenance, filled by load(): not spec keys.
     source_path: str = Field(default="<string>", exclude=True)
