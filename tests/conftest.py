@@ -1,7 +1,12 @@
-"""Shared fixtures: the plant and loop of Example 5.1 of [SA] (ILC-NOTES section 8)."""
+"""Shared fixtures: the plant and loop of Example 5.1 of [SA] (ILC-NOTES section 8), and the reports of
+every shipped design (``shipped_reports``, designed once per test session)."""
 
 from __future__ import annotations
 
+import contextlib
+import io
+import time
+import traceback
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +14,65 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 DESIGNS = REPO / "designs"
+#: The stems of the shipped designs, designs/*.yaml, sorted (for parametrising over them).
+SHIPPED = tuple(sorted(path.stem for path in DESIGNS.glob("*.yaml")))
+
+
+class ShippedReports(dict):
+    """``{stem: out_dir}`` of the shipped designs, with what the CLI said about each.
+
+    Attributes
+    ----------
+    codes : dict of str to int or None
+        The exit code of ``optilc design SPEC --out DIR --quiet --strict``: 0, or 3
+        (``cli.EXIT_REJECTED``) when the design review rejects the design (the report is written);
+        None when the CLI raised (the traceback is in ``stderr``).
+    stderr : dict of str to str
+        What the CLI printed on stderr (with ``--quiet``: the verdict line, or the error).
+    seconds : dict of str to float
+        Wall time of each design.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self.codes: dict[str, int | None] = {}
+        self.stderr: dict[str, str] = {}
+        self.seconds: dict[str, float] = {}
+
+
+@pytest.fixture(scope="session")
+def shipped_reports(tmp_path_factory) -> ShippedReports:
+    """Every shipped design, designs/*.yaml, designed once with the real CLI into a temporary folder.
+
+    Runs ``optilc design designs/STEM.yaml --out TMP/STEM --quiet --strict`` in this process
+    (``optilc.cli.main``; about 4-5 minutes for all of them on two cores), so a test that only reads
+    a shipped design's ``summary.json`` or ``report.html`` does not design it again. ``--strict``
+    changes nothing but the exit code of a rejected design (3 instead of 0).
+
+    Returns
+    -------
+    ShippedReports
+        ``{stem: out_dir}`` for every spec; ``out_dir`` holds ``report.html`` and ``summary.json``
+        when the design succeeded. The exit codes and stderr are in ``.codes`` and ``.stderr``.
+        A design that fails is recorded, not raised: the tests that read it fail, the others run.
+    """
+    from optilc import cli
+
+    root = tmp_path_factory.mktemp("shipped")
+    reports = ShippedReports()
+    for stem in SHIPPED:
+        out = root / stem
+        stderr = io.StringIO()
+        started = time.perf_counter()
+        with contextlib.redirect_stderr(stderr):
+            try:
+                code = cli.main(["design", str(DESIGNS / f"{stem}.yaml"), "--out", str(out), "--quiet", "--strict"])
+            except Exception:  # a bug, not an exit code: kept for the tests that read this design
+                code = None
+                traceback.print_exc(file=stderr)
+        reports.seconds[stem] = time.perf_counter() - started
+        reports[stem], reports.codes[stem], reports.stderr[stem] = out, code, stderr.getvalue()
+    return reports
 
 
 @pytest.fixture(scope="session")

@@ -140,11 +140,10 @@ def test_hidden_markov_parameters_the_sa_situation():
     assert np.all(np.diff(np.log(study.gains)) == pytest.approx(np.log(3e5) / 120))
 
 
-def test_design_runs_and_summary_has_the_study(tmp_path):
-    from optilc.cli import main
-
-    out = tmp_path / "out"
-    assert main(["design", str(DESIGNS / "delay_study.yaml"), "--out", str(out), "--quiet"]) == 0
+def test_design_runs_and_summary_has_the_study(shipped_reports):
+    # designs/delay_study.yaml designed once per session with the CLI (conftest.py shipped_reports).
+    assert shipped_reports.codes["delay_study"] == 0, shipped_reports.stderr["delay_study"]
+    out = shipped_reports["delay_study"]
     summary = json.loads((out / "summary.json").read_text())
     cases = summary["verification"]["delay_study"]["cases"]
     assert [c["delay"] for c in cases] == [0, 1, 2, 3, 4]

@@ -288,22 +288,20 @@ def test_python_api_errors():
 
 # -- the design in designs/ and its report ------------------------------------------------------
 
-def test_prefilter_design_report(tmp_path):
+def test_prefilter_design_report(shipped_reports):
     """designs/prefilter_unstable.yaml end to end: summary.json numbers against closed forms and numpy.
 
+    The design is made once per session with the CLI (conftest.py ``shipped_reports``).
     Closed forms: Ke = 3/4, e_p = -1/3 (module docstring, kp = 12). Condition numbers: np.linalg.cond
     of the scipy Toeplitz of the Markov parameters of G and of T (window N - 1 = 99). The FIR law's
     certificate is ||I - H A||_2 = 0.5157 < 1, so the simulated error norm must fall at least by that
     factor every trial (monotone), up to rounding once it reaches ~1e-15.
     """
     import json
-    from pathlib import Path
 
-    from optilc import cli
-
-    path = Path(__file__).resolve().parents[1] / "designs" / "prefilter_unstable.yaml"
-    assert cli.main(["design", str(path), "--out", str(tmp_path / "out")]) == 0
-    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert shipped_reports.codes["prefilter_unstable"] == 0, shipped_reports.stderr["prefilter_unstable"]
+    out = shipped_reports["prefilter_unstable"]
+    summary = json.loads((out / "summary.json").read_text())
     d = summary["design"]
     assert d["structure"] == "prefilter" and d["law"] == "fir"
     q = d["prefilter"]
@@ -330,7 +328,7 @@ def test_prefilter_design_report(tmp_path):
     assert norms[-1] < 1e-12 * norms[0]
     actual = np.array(summary["verification"]["actual"]["error_norm"])
     assert actual[-1] < 1e-10 * actual[0]
-    page = (tmp_path / "out" / "report.html").read_text()
+    page = (out / "report.html").read_text()
     assert "Learned actions are tied to K" in page and "Pre-filter structure" in page
 
 

@@ -160,10 +160,10 @@ def test_validate_command_accepts_robot_specs(capsys):
 
 
 @pytest.fixture(scope="module")
-def one_dof_report(tmp_path_factory):
-    out = tmp_path_factory.mktemp("robot") / "report"
-    assert cli.main(["design", str(ONE_DOF), "--out", str(out), "--quiet"]) == 0
-    return out
+def one_dof_report(shipped_reports):
+    """The report of designs/stribeck_1dof_pdilc.yaml, designed once per session (conftest.py)."""
+    assert shipped_reports.codes[ONE_DOF.stem] == 0, shipped_reports.stderr[ONE_DOF.stem]
+    return shipped_reports[ONE_DOF.stem]
 
 
 def test_summary_json_has_the_design_keys_and_schemes(one_dof_report):
