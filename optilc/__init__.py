@@ -23,7 +23,7 @@ from optilc.analysis.lifted_iteration import (
 from optilc.analysis.newton import NewtonCertificate, newton_certificate
 from optilc.analysis.noise import NoiseCovariance, noise_covariance
 from optilc.analysis.nonlinear_gains import GainBounds, gain_bounds
-from optilc.errors import DimensionError, InfeasibleDesign, OptilcError, SolverFailure, SpecError
+from optilc.errors import DimensionError, InfeasibleDesign, NumericalFailure, OptilcError, SolverFailure, SpecError
 from optilc.laws import (
     LearningLaw,
     LiftedMatrix,
@@ -50,7 +50,7 @@ _deprecated.install()
 __all__ = [
     "Actuator", "Assessment", "Certificate", "Convergence", "DimensionError", "DiscretePrefilter", "Disturbances", "EtaRange",
     "GainBounds", "History", "InfeasibleDesign", "LeadLagPrefilter", "LearningLaw", "LearningProblem", "LiftedMatrix", "LiftedSystem",
-    "LinearLearning", "LinearPlant", "NewtonCertificate", "NewtonIlc", "NoiseCovariance", "NormOptimal", "OdePlant", "OptilcError", "PType", "PlanarManipulator", "PreviousFeedback", "QFilter",
+    "LinearLearning", "LinearPlant", "NewtonCertificate", "NewtonIlc", "NoiseCovariance", "NormOptimal", "NumericalFailure", "OdePlant", "OptilcError", "PType", "PlanarManipulator", "PreviousFeedback", "QFilter",
     "SolverFailure", "SpecError", "TrialMap", "TrialRecord", "TwoDofLoop", "ZeroPhaseLowPass", "__version__",
     "assess", "certify", "condition_number", "convergence", "deadbeat_gain", "eta_range", "gain_bounds",
     "fixed_point", "lift", "markov_parameters", "newton_certificate", "noise_covariance", "run",

@@ -38,3 +38,11 @@ class InfeasibleDesign(OptilcError, RuntimeError):
 
 class SolverFailure(OptilcError, RuntimeError):
     """A numerical solver or simulation did not return a usable result."""
+
+
+class NumericalFailure(SolverFailure):
+    """A quantity of the design is not finite, or beyond what float64 holds (an unstable loop's overflow).
+
+    A :class:`SolverFailure` (the CLI's exit 1); the message names the quantity and, for a loop,
+    its poles outside the unit circle.
+    """

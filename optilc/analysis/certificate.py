@@ -20,7 +20,7 @@ from optilc.analysis.lifted_iteration import (
     long_trial_convergence,
     transient_peak,
 )
-from optilc.errors import SpecError
+from optilc.errors import NumericalFailure, SpecError
 from optilc.models import lifted as lifted_model  # DENSE_LIMIT read at call time (tests lower it)
 from optilc.models.lifted import LiftedSystem, is_long
 
@@ -198,7 +198,22 @@ def certify(law, problem, *, plant_set=None) -> Certificate:
     a law with a scalar gain (:mod:`optilc.analysis.gain_ranges`).
     """
     with blas_threads(problem.samples * max(problem.ny, problem.nu)):
-        return _certify(law, problem, plant_set)
+        return _finite(_certify(law, problem, plant_set))
+
+
+def _finite(certificate: Certificate) -> Certificate:
+    """Refuse a certificate whose numbers are not finite (NaN stands for "not computed", never inf)."""
+    convergence = certificate.convergence
+    bad = [name for name, value in (("spectral radius", convergence.spectral_radius),
+                                    ("largest singular value", convergence.max_singular_value),
+                                    ("transient peak", convergence.transient_peak)) if np.isinf(value)]
+    if convergence.eigenvalues is not None and not np.all(np.isfinite(convergence.eigenvalues)):
+        bad.append("eigenvalues")
+    if bad:
+        raise NumericalFailure(f"the {certificate.law} certificate's {' and '.join(bad)} "
+                               f"{'is' if len(bad) == 1 else 'are'} not finite: the lifted model is beyond float64 "
+                               "(an unstable or badly scaled loop); nothing is certified")
+    return certificate
 
 
 def _certify(law, problem, plant_set) -> Certificate:

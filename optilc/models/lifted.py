@@ -19,9 +19,10 @@ from functools import cached_property
 
 import numpy as np
 
-from optilc.errors import DimensionError, SpecError
+from optilc.errors import DimensionError, NumericalFailure, SpecError
 
-__all__ = ["DENSE_LIMIT", "LiftedSystem", "is_long", "lift", "markov_parameters", "toeplitz_blocks"]
+__all__ = ["DENSE_LIMIT", "DYNAMIC_RANGE_LIMIT", "LiftedSystem", "check_markov", "is_long", "lift", "markov_parameters",
+           "poles_text", "toeplitz_blocks", "unstable_poles"]
 
 #: A Markov block whose norm is below this fraction of the largest one counts as zero when the
 #: relative degree is read: ss <-> tf conversions leave entries near 1e-17 (ILC-NOTES section 2).
@@ -31,6 +32,10 @@ ZERO_MARKOV_RELATIVE_TOLERANCE = 1e-10
 #: the structured certificate of a per-sample gain (:func:`optilc.analysis.long_trial_convergence`), which
 #: never forms H (DESIGN.md numerical rules).
 DENSE_LIMIT = 1500
+
+#: Largest ratio of the largest Markov block to the first non-zero one that lifted algebra in
+#: float64 (16 digits) can resolve: beyond it an unstable loop's lifted model is rounding noise.
+DYNAMIC_RANGE_LIMIT = 1.0 / np.finfo(float).eps
 
 
 @dataclass(frozen=True)
@@ -145,7 +150,7 @@ def toeplitz_blocks(markov: np.ndarray, samples: int, *, offset: int = 0) -> np.
     return blocks.transpose(0, 2, 1, 3).reshape(samples * ny, samples * nu)
 
 
-def markov_parameters(system, count: int) -> np.ndarray:
+def markov_parameters(system, count: int, *, what: str = "the system") -> np.ndarray:
     """First ``count`` Markov parameters of a discrete python-control system.
 
     Computed from the state-space matrices, ``h_0 = D``, ``h_k = C A^(k-1) B``, not from
@@ -157,17 +162,27 @@ def markov_parameters(system, count: int) -> np.ndarray:
         Discrete-time LTI system (``system.dt`` not 0 or None).
     count : int
         How many parameters.
+    what : str
+        The system in words, for the error message (``"the closed loop u_ff -> y"``).
 
     Returns
     -------
     (count, ny, nu) ndarray
+
+    Raises
+    ------
+    NumericalFailure
+        A parameter is not finite (an unstable system overflows float64; the message names its
+        poles outside the unit circle).
     """
     import control
 
-    if isinstance(system, control.TransferFunction):
-        return _tf_markov(system, count)
-    if isinstance(system, control.StateSpace):
-        return _ss_markov(system, count)
+    if isinstance(system, (control.TransferFunction, control.StateSpace)):
+        with np.errstate(over="ignore", invalid="ignore"):
+            markov = (_tf_markov if isinstance(system, control.TransferFunction) else _ss_markov)(system, count)
+        if not np.all(np.isfinite(markov)):
+            _not_finite(markov, system, what)
+        return markov
     raise SpecError(
         f"expected a python-control TransferFunction or StateSpace, got {type(system).__name__}"
     )
@@ -182,6 +197,81 @@ def _ss_markov(system, count: int) -> np.ndarray:
         markov[k] = c @ column
         column = a @ column
     return markov
+
+
+def unstable_poles(system) -> np.ndarray:
+    """Poles of a discrete python-control system outside the unit circle, largest first (empty if none)."""
+    try:
+        poles = np.asarray(system.poles(), dtype=complex)
+    except (ValueError, np.linalg.LinAlgError):  # non-finite coefficients
+        return np.array([], dtype=complex)
+    outside = poles[np.isfinite(poles) & (np.abs(poles) > 1.0 + 1e-9)]
+    return outside[np.argsort(-np.abs(outside))]
+
+
+def poles_text(poles: np.ndarray, limit: int = 4) -> str:
+    def one(pole):
+        return f"{pole.real:.4g}" if abs(pole.imag) < 1e-12 * max(abs(pole), 1.0) else f"{pole.real:.4g}{pole.imag:+.4g}j"
+
+    shown = [one(pole) for pole in poles[:limit] if pole.imag >= -1e-12 * max(abs(pole), 1.0)]
+    more = f" and {poles.size - limit} more" if poles.size > limit else ""
+    return f"pole{'s' if poles.size > 1 else ''} at {', '.join(shown)}{more} (|z| > 1)"
+
+
+def _not_finite(markov: np.ndarray, system, what: str):
+    """Raise the NumericalFailure of Markov parameters that are not finite."""
+    finite = np.isfinite(markov.reshape(markov.shape[0], -1)).all(axis=1)
+    first = int(np.flatnonzero(~finite)[0])
+    poles = unstable_poles(system)
+    if poles.size:
+        raise NumericalFailure(
+            f"{what} is unstable: {poles_text(poles)}; its Markov parameters overflow float64 from h_{first} on "
+            f"(|z|^k passes 1e308), so the lifted model and the trials are not finite. Stabilise the loop (the "
+            "feedback controller), or shorten the trial")
+    raise NumericalFailure(f"{what}: Markov parameter h_{first} is not finite (coefficients too large for "
+                           "float64, or a sample time that makes the discretised model overflow)")
+
+
+def check_markov(markov: np.ndarray, system, *, what: str, order: int | None = None) -> np.ndarray | None:
+    """Refuse Markov parameters whose dynamic range float64 cannot resolve; the unstable poles otherwise.
+
+    Parameters
+    ----------
+    markov : (K, ny, nu) ndarray
+        Finite Markov parameters of ``system`` (from :func:`markov_parameters`).
+    system : control.TransferFunction or control.StateSpace
+    what : str
+        The system in words, for the message.
+    order : int, optional
+        Its state dimension (see :func:`relative_degree`).
+
+    Returns
+    -------
+    ndarray or None
+        The poles outside the unit circle when the system is unstable but its lifted model is
+        still resolvable (a short trial: defined, the caller may warn), None when stable.
+
+    Raises
+    ------
+    NumericalFailure
+        The largest block exceeds the first non-zero one by more than :data:`DYNAMIC_RANGE_LIMIT`.
+    """
+    poles = unstable_poles(system)
+    if not poles.size:
+        return None
+    norms = np.linalg.norm(markov.reshape(markov.shape[0], -1), axis=1)
+    head = norms[: (order + 1) if order is not None else None]
+    nonzero = head[head > ZERO_MARKOV_RELATIVE_TOLERANCE * head.max(initial=0.0)]
+    first = float(nonzero[0]) if nonzero.size else 0.0
+    largest = float(norms.max(initial=0.0))
+    if first > 0 and largest / first > DYNAMIC_RANGE_LIMIT:
+        resolvable = int(np.flatnonzero(norms > DYNAMIC_RANGE_LIMIT * first)[0])
+        raise NumericalFailure(
+            f"{what} is unstable: {poles_text(poles)}; over the {norms.size} Markov parameters the trial needs, "
+            f"they grow from {first:.3g} to {largest:.3g}, beyond the {DYNAMIC_RANGE_LIMIT:.1e} float64 can resolve "
+            f"(from h_{resolvable} on): the certificate and the trials would be rounding noise. Stabilise the loop "
+            f"(the feedback controller), or shorten the trial to about {max(resolvable // 2, 1)} samples")
+    return poles
 
 
 def _tf_markov(system, count: int) -> np.ndarray:
@@ -234,6 +324,8 @@ def relative_degree(markov: np.ndarray, *, order: int | None = None) -> int:
     if order is not None:
         markov = markov[: order + 1]
     norms = np.linalg.norm(markov.reshape(markov.shape[0], -1), axis=1)
+    if not np.all(np.isfinite(norms)):
+        raise NumericalFailure("the Markov parameters are not finite: the relative degree cannot be read")
     scale = norms.max(initial=0.0)
     if scale == 0.0:
         raise SpecError("all Markov parameters are zero: the system has no effect on the output")

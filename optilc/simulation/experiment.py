@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optilc.errors import DimensionError, SpecError
+from optilc.errors import DimensionError, NumericalFailure, SpecError
 from optilc.simulation.disturbances import Disturbances
 from optilc.simulation.loop import TrialRecord, TwoDofLoop, _as_signal
 from optilc.simulation.problem import LearningProblem
@@ -89,6 +89,21 @@ class History:
         return np.linalg.norm(self.u_fb.reshape(len(self.trials), -1), axis=1)
 
 
+def _check_finite(record, trial: int, actual: bool) -> None:
+    """Refuse a trial whose output, error or inputs are not finite (an unstable loop, a diverging law)."""
+    for name in ("y", "e", "u_fb"):
+        values = np.asarray(getattr(record, name), dtype=float)
+        if values.ndim and not np.all(np.isfinite(values)):
+            sample = int(np.flatnonzero(~np.isfinite(values.reshape(values.shape[0], -1)).all(axis=1))[0])
+            on = "the actual plant" if actual else "the design model"
+            raise NumericalFailure(
+                f"trial {trial} on {on}: the simulated {_NAMES[name]} is not finite from sample {sample} on "
+                "(float64 overflow): the loop is unstable or the learning diverges; the design is not reported")
+
+
+_NAMES = {"y": "output y", "e": "error e", "u_fb": "feedback input u_fb"}
+
+
 def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
         actual: TwoDofLoop | None = None, disturbances: Disturbances | None = None,
         u0: np.ndarray | None = None, progress: bool = False, reference_rate: np.ndarray | None = None,
@@ -150,11 +165,16 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
             u, reference, output_disturbance=output, input_disturbance=inputs, noise=noise,
             reference_rate=reference_rate, reference_acceleration=reference_acceleration, in_trial=in_trial,
             in_trial_state=None if in_trial is None else law.in_trial_state(workspace))
+        _check_finite(record, k, actual is not None)
         records.append(record)
         if progress:
             print(f"optilc: trial {k:3d}: error norm {np.linalg.norm(record.e):.4e}", file=sys.stderr)
         if k < trials:
-            u = law.update(workspace, u, record.e_measured, trial=record)
+            with np.errstate(over="ignore", invalid="ignore"):  # a diverging update is refused just below
+                u = law.update(workspace, u, record.e_measured, trial=record)
+            if not np.all(np.isfinite(u)):
+                raise NumericalFailure(f"the {law.name} law's update after trial {k} is not finite (overflow): the "
+                                       "learning diverges; a smaller gain, or a law with a convergence certificate")
     t = loop.dt * np.arange(samples)
     return History(t=t, reference=reference, trials=tuple(records), law=law.name,
                    actual=actual is not None, params=tuple(params))

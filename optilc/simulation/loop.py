@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from optilc.errors import DimensionError, SpecError
+from optilc.errors import DimensionError, NumericalFailure, SpecError
 from optilc.simulation.actuator import Actuator
 
 __all__ = ['TrialRecord', 'TwoDofLoop']
@@ -343,15 +343,28 @@ class TwoDofLoop:
         applied = out[:, 2 * ny + nu:2 * ny + 2 * nu]
         recorded = _recorded(out[:, 2 * ny + 2 * nu:], in_trial)
         if not np.all(np.isfinite(out)):
-            from optilc.errors import SolverFailure
-
-            raise SolverFailure("the trial simulation produced non-finite values (unstable loop?)")
+            raise NumericalFailure(self._not_finite(out))
         if setpoint is not None:
             # The step's error is the loop's s - y - n; the law sees the task error r - y - n.
             e_m = reference - y - n
         return TrialRecord(y=y, e=reference - y, e_measured=e_m, u_ff=u_ff.copy(), u_fb=u_fb,
                            u_applied=None if self.actuator is None and setpoint is None else applied,
                            setpoint=setpoint, in_trial=recorded)
+
+    def _not_finite(self, out: np.ndarray) -> str:
+        """The message of a trial whose simulated signals are not finite: from which sample, and the loop's poles."""
+        sample = int(np.flatnonzero(~np.isfinite(out).all(axis=1))[0])
+        why = "the loop is unstable, or RK4 is unstable at this sample time"
+        try:
+            from optilc.models.lifted import poles_text, unstable_poles
+
+            poles = unstable_poles(self.feedforward_system())
+            why = (f"the closed loop is unstable: {poles_text(poles)}" if poles.size else
+                   "the loop is stable, so the inputs are too large for float64")
+        except (SpecError, ValueError, np.linalg.LinAlgError):  # a non-linear loop: no poles to name
+            pass
+        return (f"the trial simulation of the loop around {getattr(self.plant, 'name', 'the plant')!s} is not finite "
+                f"from sample {sample} on (float64 overflow): {why}; nothing is reported")
 
     def initial_state(self, in_trial=None, in_trial_state: np.ndarray | None = None) -> np.ndarray:
         """(nz,) state of the loop at the start of every trial: plant x0, controller and

@@ -8,7 +8,7 @@ from functools import cached_property
 import numpy as np
 
 from optilc.errors import SpecError
-from optilc.models.lifted import LiftedSystem, markov_parameters, relative_degree
+from optilc.models.lifted import LiftedSystem, check_markov, markov_parameters, relative_degree
 from optilc.simulation.disturbances import Disturbances
 from optilc.simulation.loop import TwoDofLoop
 
@@ -62,9 +62,26 @@ class LearningProblem:
 
     @cached_property
     def markov(self) -> np.ndarray:
-        """(2N + order, ny, nu) Markov parameters of the design map u_ff -> y (rho -> y: T)."""
+        """(2N + order, ny, nu) Markov parameters of the design map u_ff -> y (rho -> y: T).
+
+        Raises
+        ------
+        NumericalFailure
+            The loop is unstable and its Markov parameters overflow, or grow beyond what float64
+            resolves over the trial (:func:`~optilc.models.lifted.check_markov`). An unstable loop
+            whose parameters stay resolvable (a short trial) is defined: a RuntimeWarning says so.
+        """
         system = self._feedforward_system
-        return markov_parameters(system, 2 * self.samples + system.nstates + 1)
+        what = "the closed loop (u_ff -> y)" if self.loop.feedback is not None else "the plant (u_ff -> y)"
+        markov = markov_parameters(system, 2 * self.samples + system.nstates + 1, what=what)
+        poles = check_markov(markov, system, what=what, order=system.nstates)
+        if poles is not None:
+            import warnings
+
+            warnings.warn(f"{what} is unstable (largest pole |z| = {abs(poles[0]):.4g}): over this finite trial "
+                          "ILC is defined, but every trial's error grows within it; a stabilising feedback is "
+                          "advisable", RuntimeWarning, stacklevel=2)
+        return markov
 
     @cached_property
     def relative_degree(self) -> int:
@@ -87,4 +104,4 @@ class LearningProblem:
         """(count, nu, ny) Markov parameters of the feedback controller K."""
         if self.loop.feedback is None:
             raise SpecError("the loop has no feedback controller")
-        return markov_parameters(self.loop.feedback.system, count)
+        return markov_parameters(self.loop.feedback.system, count, what="the feedback controller")
