@@ -110,11 +110,13 @@ verify: {trials: 4}
 # -- the verdict in summary.json, the report and the CLI -----------------------------------------
 
 @pytest.fixture(scope="module")
-def counterexample(tmp_path_factory):
-    out = tmp_path_factory.mktemp("counterexample") / "out"
-    code = cli.main(["design", str(DESIGNS / "counterexample_prefilter_chatter.yaml"), "--out", str(out), "--quiet",
-                     "--strict"])
-    return code, out
+def counterexample(shipped_reports):
+    """(exit code, out dir) of ``optilc design designs/counterexample_prefilter_chatter.yaml --quiet --strict``.
+
+    Designed once per session with the other shipped designs (conftest.py ``shipped_reports``).
+    """
+    stem = "counterexample_prefilter_chatter"
+    return shipped_reports.codes[stem], shipped_reports[stem]
 
 
 def test_the_counterexample_is_rejected_and_strict_exits_3(counterexample):
@@ -140,10 +142,11 @@ def test_the_counterexample_report_leads_with_a_red_verdict(counterexample):
     assert '<section id="review">' in page
 
 
-def test_the_shipped_prefilter_design_is_not_rejected(tmp_path, capsys):
-    out = tmp_path / "out"
-    assert cli.main(["design", str(DESIGNS / "prefilter_unstable.yaml"), "--out", str(out), "--quiet", "--strict"]) == 0
-    assert capsys.readouterr().err.strip().splitlines()[-1].startswith("optilc: verdict: ")
+def test_the_shipped_prefilter_design_is_not_rejected(shipped_reports):
+    # optilc design designs/prefilter_unstable.yaml --quiet --strict, once per session (conftest.py).
+    out = shipped_reports["prefilter_unstable"]
+    assert shipped_reports.codes["prefilter_unstable"] == 0, shipped_reports.stderr["prefilter_unstable"]
+    assert shipped_reports.stderr["prefilter_unstable"].strip().splitlines()[-1].startswith("optilc: verdict: ")
     review = json.loads((out / "summary.json").read_text())["review"]
     assert review["verdict"] in ("accept", "warn")
     assert {f["severity"] for f in review["findings"] if f["check"] == "input_chatter"} == {"pass"}
