@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from optilc.spec.expression_syntax import _BinaryOperation, _Call, _Node, _Number, _UnaryOperation, _Variable
+from optilc.spec.expression_syntax import _BinaryOperation, _Call, _Chain, _Node, _Number, _UnaryOperation, _Variable
 
 # --------------------------------------------------------------------------------------------
 # Backends
@@ -155,6 +155,11 @@ def _walk(node: _Node, values: Mapping[str, Any], backend: _Backend):
         left = _walk(node.left, values, backend)
         right = _walk(node.right, values, backend)
         return backend.binary[node.operator](left, right)
+    if isinstance(node, _Chain):  # left to right, as Python evaluates a + b - c
+        value = _walk(node.first, values, backend)
+        for symbol, operand in node.rest:
+            value = backend.binary[symbol](value, _walk(operand, values, backend))
+        return value
     if isinstance(node, _Call):
         arguments = [_walk(argument, values, backend) for argument in node.arguments]
         return backend.functions[node.function](*arguments)

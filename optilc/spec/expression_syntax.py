@@ -24,7 +24,8 @@ DEFAULT_VARIABLES: tuple[str, ...] = ("t", "k")
 #: Longest accepted expression text, in characters.
 MAX_LENGTH = 2000
 
-#: Deepest accepted nesting of operations and calls (parentheses alone do not count).
+#: Deepest accepted nesting of operations and calls (parentheses alone do not count). A chain
+#: of operations read left to right, ``a + b - c * d + ...``, is one level however long it is.
 MAX_DEPTH = 50
 
 #: Named constants an expression may use.
@@ -138,7 +139,16 @@ class _Call:
     arguments: tuple[_Node, ...]
 
 
-_Node = _Number | _Variable | _UnaryOperation | _BinaryOperation | _Call
+@dataclass(frozen=True)
+class _Chain:
+    """``first op_1 x_1 op_2 x_2 ...`` evaluated left to right: Python's left-leaning chain of binary
+    operations, ``((first op_1 x_1) op_2 x_2) ...``, kept flat so a long sum is not a deep tree."""
+
+    first: _Node
+    rest: tuple[tuple[str, _Node], ...]
+
+
+_Node = _Number | _Variable | _UnaryOperation | _BinaryOperation | _Call | _Chain
 
 
 # --------------------------------------------------------------------------------------------
@@ -190,10 +200,15 @@ class _Checker:
             symbol = self._operator_symbol(node.op, _UNARY_OPERATORS)
             return _UnaryOperation(symbol, self.convert(node.operand, depth=depth + 1))
         if isinstance(node, ast.BinOp):
-            symbol = self._operator_symbol(node.op, _BINARY_OPERATORS)
-            left = self.convert(node.left, depth=depth + 1)
-            right = self.convert(node.right, depth=depth + 1)
-            return _BinaryOperation(symbol, left, right)
+            spine = []  # the left-leaning chain a op b op c ...: one level of nesting
+            while isinstance(node, ast.BinOp):
+                spine.append((self._operator_symbol(node.op, _BINARY_OPERATORS), node.right))
+                node = node.left
+            first = self.convert(node, depth=depth + 1)
+            rest = tuple((symbol, self.convert(right, depth=depth + 1)) for symbol, right in reversed(spine))
+            if len(rest) == 1:
+                return _BinaryOperation(rest[0][0], first, rest[0][1])
+            return _Chain(first, rest)
         if isinstance(node, ast.Call):
             return self._call(node, depth=depth)
         reason = _REJECTED_NODES.get(type(node), f"{type(node).__name__} is not allowed")

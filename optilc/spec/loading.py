@@ -111,6 +111,8 @@ def _is_tag(loc: tuple, index: int) -> bool:
     item = loc[index]
     if not isinstance(item, str) or index == 0:
         return False
+    if item in ("signal", "signal_list"):  # the members of Signals, wherever a key holds one (plant.disturbance)
+        return True
     previous = loc[index - 1]
     if item in _TAGS and (previous in _UNION_KEYS or previous in _SIGNAL_KEYS or isinstance(previous, int)
                           or previous in ("signal", "signal_list")):
@@ -166,6 +168,8 @@ def _format_one(item: dict) -> str:
         close = difflib.get_close_matches(str(loc[-1]), valid, n=1, cutoff=0.5)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         listing = f" (valid keys: {', '.join(valid)})" if valid else ""
+        if loc[-1] == "":
+            return f"{_location(loc[:-1])}: an empty key (\"\") is not a key{listing}"
         return f"{path}: unknown key{hint}{listing}"
     if kind in _SELF_CONTAINED:
         return f"{path}: {item['msg']}"
