@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -465,7 +464,7 @@ def test_failed_temporary_write_leaves_no_temporary(short_spec, tmp_path, monkey
     real_write_text = Path.write_text
 
     def disk_full(self, data, *args, **kwargs):
-        if self.name.endswith(".new") and "summary" in self.name:
+        if ".optilc-" in self.parent.name and self.name == "summary.json":
             real_write_text(self, data[: len(data) // 2], *args, **kwargs)
             raise OSError(28, "No space left on device")
         return real_write_text(self, data, *args, **kwargs)
@@ -474,24 +473,27 @@ def test_failed_temporary_write_leaves_no_temporary(short_spec, tmp_path, monkey
     with pytest.raises(OSError, match="No space left"):
         cli.main(["design", str(short_spec), "--out", "OUT", "--quiet"])
     assert leftovers(tmp_path / "OUT") == []
+    assert not [p.name for p in tmp_path.iterdir() if ".optilc-" in p.name]  # no sibling left
 
 
-def test_failed_rename_leaves_no_half_report(short_spec, tmp_path, monkeypatch):
-    real_replace = os.replace
-    moved = []
+def test_failed_exchange_keeps_the_old_report_and_leaves_no_sibling(short_spec, tmp_path, monkeypatch):
+    from optilc.report import output_dir
 
-    def failing_replace(source, target, *args, **kwargs):
-        # The second of the two report files to be moved into place fails, whichever it is.
-        if Path(target).name in REPORT_FILES:
-            moved.append(Path(target).name)
-            if len(moved) == 2:
-                raise OSError(5, "Input/output error")
-        return real_replace(source, target, *args, **kwargs)
+    out = tmp_path / "OUT"
+    out.mkdir()
+    (out / "report.html").write_text("old report")
+    (out / "summary.json").write_text('{"old": true}')
+    (out / "notes.txt").write_text("the user's own file")
+    before = snapshot(out)
 
-    monkeypatch.setattr(os, "replace", failing_replace)
+    def failing_exchange(a, b):
+        raise OSError(5, "Input/output error")
+
+    monkeypatch.setattr(output_dir, "_exchange", failing_exchange)
     with pytest.raises(OSError, match="Input/output error"):
-        cli.main(["design", str(short_spec), "--out", "OUT", "--quiet"])
-    assert leftovers(tmp_path / "OUT") == []
+        cli.main(["design", str(short_spec), "--out", "OUT", "--force", "--quiet"])
+    assert snapshot(out) == before
+    assert not [p.name for p in tmp_path.iterdir() if ".optilc-" in p.name]
 
 
 @pytest.mark.parametrize("design", sorted((REPO / "designs").glob("*.yaml")), ids=lambda p: p.stem)

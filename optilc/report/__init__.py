@@ -59,10 +59,10 @@ def check_output(out_dir: str | Path, *, force: bool) -> None:
 def write(model: ReportModel, out_dir: str | Path, *, force: bool = False) -> list[Path]:
     """Render and write ``report.html`` and ``summary.json`` into ``out_dir``.
 
-    Both files are rendered in memory and written to temporary names first. Existing report
-    files (``force=True``) are moved aside, the new ones moved in, and the old ones deleted; if
-    anything fails on the way the old files are put back and the temporaries removed, so the
-    directory holds either the old pair or the new pair. Other files in ``out_dir`` are kept.
+    Both files are rendered in memory, written into a fresh sibling directory with the other
+    files of ``out_dir`` (hard-linked), and the two directories exchanged in one atomic step
+    (:mod:`optilc.report.output_dir`): at every instant ``out_dir`` holds the complete old pair or
+    the complete new one, whatever kills the process. Litter of killed runs is removed first.
 
     Returns
     -------
@@ -70,6 +70,7 @@ def write(model: ReportModel, out_dir: str | Path, *, force: bool = False) -> li
         The files written.
     """
     from optilc.report.html import render_html
+    from optilc.report.output_dir import replace_directory
 
     out_dir = Path(out_dir)
     check_output(out_dir, force=force)
@@ -77,30 +78,4 @@ def write(model: ReportModel, out_dir: str | Path, *, force: bool = False) -> li
         "report.html": render_html(model.context),
         "summary.json": json.dumps(model.summary, indent=2, allow_nan=False) + "\n",
     }
-    out_dir.mkdir(parents=True, exist_ok=True)
-    tag = f"{os.getpid()}"
-    staged = {name: out_dir / f".{name}.{tag}.new" for name in OUTPUT_FILES}
-    backups = {name: out_dir / f".{name}.{tag}.old" for name in OUTPUT_FILES}
-    moved_aside, moved_in = [], []
-    try:
-        for name, path in staged.items():
-            path.write_text(contents[name], encoding="utf-8")
-        for name in OUTPUT_FILES:
-            if (out_dir / name).exists():
-                os.replace(out_dir / name, backups[name])
-                moved_aside.append(name)
-        for name in OUTPUT_FILES:
-            os.replace(staged[name], out_dir / name)
-            moved_in.append(name)
-    except BaseException:
-        for name in moved_in:
-            (out_dir / name).unlink(missing_ok=True)
-        for name in moved_aside:
-            os.replace(backups[name], out_dir / name)
-        raise
-    finally:
-        for path in staged.values():
-            path.unlink(missing_ok=True)
-    for name in moved_aside:
-        backups[name].unlink(missing_ok=True)
-    return [out_dir / name for name in OUTPUT_FILES]
+    return replace_directory(out_dir, contents)
