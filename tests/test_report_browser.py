@@ -63,18 +63,28 @@ def _browser_missing_reason() -> str | None:
     return None
 
 
-@pytest.fixture(scope="module")
-def browser():
-    """Headless Chromium (the system's ``chromium``) under playwright, for the whole module."""
+@pytest.fixture(scope="session")
+def chromium_executable() -> str:
+    """The system's chromium; skips without it (or without playwright), fails instead under ``CI=true``.
+
+    Session-scoped so that pytest sets it up before the session fixture ``shipped_reports``: a
+    missing browser skips or fails at once, before minutes of designs.
+    """
     reason = _browser_missing_reason()
     if reason is not None:
         if os.environ.get("CI", "").lower() == "true":
             pytest.fail(f"CI=true but the browser test cannot run: {reason}")
         pytest.skip(reason)
+    return CHROMIUM
+
+
+@pytest.fixture(scope="module")
+def browser(chromium_executable):
+    """Headless Chromium (the system's ``chromium``) under playwright, for the whole module."""
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as playwright:
-        chromium = playwright.chromium.launch(executable_path=CHROMIUM, headless=True)
+        chromium = playwright.chromium.launch(executable_path=chromium_executable, headless=True)
         try:
             yield chromium
         finally:
@@ -132,7 +142,7 @@ def _screenshot(page, paths: list[Path]) -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("stem", SHIPPED)
-def test_the_report_reads_in_a_browser(stem, shipped_reports, browser, screenshot_dirs):
+def test_the_report_reads_in_a_browser(stem, chromium_executable, browser, screenshot_dirs, shipped_reports):
     assert shipped_reports.codes[stem] in (0, 3), (
         f"{stem}: optilc design exited {shipped_reports.codes[stem]}: {shipped_reports.stderr[stem]}")
     report = shipped_reports[stem] / "report.html"
