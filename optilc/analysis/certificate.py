@@ -202,11 +202,14 @@ def certify(law, problem, *, plant_set=None) -> Certificate:
 
 
 def _finite(certificate: Certificate) -> Certificate:
-    """Refuse a certificate whose numbers are not finite (NaN stands for "not computed", never inf)."""
+    """Refuse a certificate whose numbers are not finite (NaN stands for "not computed", never inf).
+
+    The transient peak may be inf: max_k ||M^k|| of a diverging iteration (a certificate that
+    proves nothing, reported as such while the trials show what happens).
+    """
     convergence = certificate.convergence
     bad = [name for name, value in (("spectral radius", convergence.spectral_radius),
-                                    ("largest singular value", convergence.max_singular_value),
-                                    ("transient peak", convergence.transient_peak)) if np.isinf(value)]
+                                    ("largest singular value", convergence.max_singular_value)) if np.isinf(value)]
     if convergence.eigenvalues is not None and not np.all(np.isfinite(convergence.eigenvalues)):
         bad.append("eigenvalues")
     if bad:

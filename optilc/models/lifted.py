@@ -260,8 +260,11 @@ def check_markov(markov: np.ndarray, system, *, what: str, order: int | None = N
     if not poles.size:
         return None
     norms = np.linalg.norm(markov.reshape(markov.shape[0], -1), axis=1)
-    head = norms[: (order + 1) if order is not None else None]
-    nonzero = head[head > ZERO_MARKOV_RELATIVE_TOLERANCE * head.max(initial=0.0)]
+    if order is None:  # without the order, the first block that is not zero
+        nonzero = norms[norms > 0]
+    else:  # as relative_degree reads it: h_0 .. h_order, round-off aside
+        head = norms[: order + 1]
+        nonzero = head[head > ZERO_MARKOV_RELATIVE_TOLERANCE * head.max(initial=0.0)]
     first = float(nonzero[0]) if nonzero.size else 0.0
     largest = float(norms.max(initial=0.0))
     if first > 0 and largest / first > DYNAMIC_RANGE_LIMIT:
