@@ -106,11 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError:  # not the main thread (an embedding program): SIGTERM keeps its handler
         previous = None
     try:
-        if args.command == "validate":
-            return _validate(args)
-        if args.command == "schema":
-            return _schema()
-        return _design(args)
+        with warnings.catch_warnings():
+            _route_warnings(quiet=getattr(args, "quiet", False))
+            return _run(args)
     except KeyboardInterrupt:
         _say("optilc: interrupted (Ctrl-C); no new report was written (a previous one is unchanged)")
         return EXIT_INTERRUPTED
@@ -126,6 +124,35 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args) -> int:
+    """Dispatch to the command."""
+    if args.command == "validate":
+        return _validate(args)
+    if args.command == "schema":
+        return _schema()
+    return _design(args)
+
+
+def _route_warnings(*, quiet: bool) -> None:
+    """Warnings become ``optilc: warning: ...`` lines (once each; none with --quiet).
+
+    numpy's floating-point warnings ("invalid value encountered in ...") are not shown: the
+    numerical guards turn non-finite results into errors, and the review judges the rest.
+    """
+    seen = set()
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = str(message)
+        if not quiet and text not in seen:
+            seen.add(text)
+            _say(f"optilc: warning: {text}")
+
+    warnings.simplefilter("always")  # every warning reaches show(), which prints each text once
+    warnings.filterwarnings("ignore", message=r".*encountered in", category=RuntimeWarning)
+    warnings.filterwarnings("ignore", category=DeprecationWarning)
+    warnings.showwarning = show
 
 
 class Terminated(BaseException):
@@ -186,11 +213,7 @@ def _design(args) -> int:
     estimate = design.estimate(loaded)
     if estimate.seconds > 20:
         progress(f"estimate: {estimate.summary()} (--max-memory, --max-time: docs/spec.md, 'Size limits')")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", RuntimeWarning)
-        built = design.build(loaded, allow_dirs=args.allow_dir, budget=_budget(args))
-    for warning in caught:
-        progress(f"warning: {warning.message}")
+    built = design.build(loaded, allow_dirs=args.allow_dir, budget=_budget(args))  # warnings: _route_warnings
     problem = built.problem()
     if built.synthesis is not None:
         progress(f"synthesis: {_synthesis_line(built.synthesis)}")
@@ -351,13 +374,8 @@ def _gain_bounds(built, history, progress):
         return None
     from optilc.analysis.nonlinear_gains import gain_bounds
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", UserWarning)
-        bounds = gain_bounds(built.loop, history, reference=built.reference,
-                             output_disturbance=built.disturbances.output,
-                             input_disturbance=built.disturbances.input)
-    for warning in caught:
-        progress(f"warning: {warning.message}")
+    bounds = gain_bounds(built.loop, history, reference=built.reference,
+                         output_disturbance=built.disturbances.output, input_disturbance=built.disturbances.input)
     if bounds.g_low is not None:
         progress(f"gain bounds: g(t) in [{bounds.g_low:.4g}, {bounds.g_high:.4g}] along {bounds.trials} trials"
                  + ("" if bounds.eta_range.empty else f": P-type admissible for 0 < eta < {bounds.eta_range.high:.4g}"))

@@ -29,3 +29,23 @@ def test_help_lists_examples_and_every_exit_code(capsys):
     assert "examples:" in text and "optilc schema" in text and "--strict" in text
     for code in ("0 ", "1 ", "2 ", "3 ", "130", "143"):
         assert f"\n  {code}" in text
+
+
+def test_warnings_are_optilc_lines_not_python_warnings(tmp_path, capsys):
+    # An open-loop unstable plant (pole at z = 1.05, no feedback): optilc warns, and the CLI prints it as one
+    # "optilc: warning:" line, once, without the file:line of Python's warnings module.
+    text = """
+name: unstable-open-loop
+plant: {kind: transfer_function, num: [1], den: [1, -1.05], dt: 0.1}
+task: {samples: 30, reference: "1 - exp(-t)"}
+learning: {law: p_type, eta: 0.5}
+verify: {trials: 2}
+"""
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(text)
+    code = cli.main(["design", str(spec), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    lines = [line for line in err.splitlines() if "unstable" in line and "warning" in line]
+    assert len(lines) == 1 and lines[0].startswith("optilc: warning: "), err
+    assert ".py:" not in err and "RuntimeWarning" not in err

@@ -161,6 +161,7 @@ def _context() -> dict:
             "libraries": {"numpy": "2.0.0", "scipy": "1.14.0"},
             "spec_text": "name: demo\nplant: {kind: transfer_function}\n",
         },
+        "timings": [["synthesis solver", "0.3 s"]],
         "review": {"verdict": "warn", "word": "WARN", "meaning": "read the findings",
                    "deciding": ["stall (design model): the error stalls at 0.1 of trial 0's"]},
         "summary_line": "Converges monotonically: rate 0.5082 per trial.",

@@ -185,21 +185,41 @@ def _error_curves(history) -> dict:
 
 
 def _rate_lines(certificate, label: str, norms) -> dict:
-    """The geometric lines of an error-norm plot: certified bound, asymptotic rate, observed rate."""
-    from optilc.studies.review_signals import observed_rate
+    """The reference lines of an error-norm plot and the caption that says what they are.
+
+    Returns ``{"lines": {label: rate}, "guides": {label: (K+1,) values}, "caption": str}``: the
+    certified bound sigma^k where ||M||_2 < 1 bounds the error (dashed), rho^k as an asymptotic
+    rate (dotted), and the observed rate drawn over the trials it was measured on (dash-dotted).
+    """
+    from optilc.studies.review_signals import decay_region, observed_rate
 
     nominal = certificate.nominal or certificate.convergence
-    worst = certificate.convergence
     on_design = label == "design model"
-    which = nominal if on_design else worst
+    which = nominal if on_design else certificate.convergence
     model = "design model" if on_design or not certificate.per_plant else "plant set"
-    lines = {}
+    lines, words = {}, []
     if on_design or certificate.per_plant:
         if which.domain == "error" and np.isfinite(which.max_singular_value) and which.max_singular_value < 1:
             lines[f"certified bound sigma^k ({model})"] = which.max_singular_value
-        lines[f"asymptotic rate rho^k ({model}, not a bound)"] = which.spectral_radius
-    lines["observed rate"] = observed_rate(np.asarray(norms, dtype=float))
-    return lines
+            words.append(f"the certified bound sigma^k of the {model} (every trial must stay under it)")
+        if np.isfinite(which.spectral_radius):
+            lines[f"asymptotic rate rho^k ({model}, not a bound)"] = which.spectral_radius
+            words.append(f"rho^k, the asymptotic rate of the {model} (not a bound)")
+    n = np.asarray(norms, dtype=float)
+    guides = {}
+    region = decay_region(n)
+    if region is not None:
+        p, q = region
+        rate = observed_rate(n)
+        guide = np.full(n.size, np.nan)
+        guide[p:q + 1] = n[-1] + (n[p] - n[-1]) * rate ** np.arange(q - p + 1)
+        guides[f"observed rate: {rate:.3g} per trial (trials {p}-{q})"] = guide
+        words.append("the observed rate over the trials it was measured on")
+    styles = ["dashed", "dotted", "dash-dotted"]
+    caption = f"2-norm of the trial error on the {label} (log scale)" + (
+        ". Grey lines, in order: " + "; ".join(f"{styles[i]}: {w}" for i, w in enumerate(words)) + "." if words
+        else "; no rate was certified or measured.")
+    return {"lines": lines, "guides": guides, "caption": caption}
 
 
 #: Attributes of synthesis results copied into summary.json (when present).
@@ -225,11 +245,11 @@ def _synthesis_summary(result) -> dict:
 def _synthesis_section(result) -> dict:
     summary = _synthesis_summary(result)
     rows = [[name, _short(value) if np.ndim(value) == 0 else _short_matrix(value)]
-            for name, value in summary.items() if name not in ("result", "taps", "offsets")]
+            for name, value in summary.items() if name not in ("result", "taps", "offsets", "solve_time")]
     tradeoff = getattr(result, "tradeoff", None)
     paragraphs = [f"The learning gains were synthesised by {summary['result']}"
-                  + (f" with {summary['solver']} (status {summary.get('status')}, "
-                     f"{summary.get('solve_time', float('nan')):.3g} s)" if "solver" in summary else "")
+                  + (f" with {summary['solver']} (status {summary.get('status')}; its time is under the run "
+                     "times at the top of the page)" if "solver" in summary else "")
                   + ". Its own bound is listed here; the certificate section recomputes the iteration "
                     "on every plant in numpy."]
     tables = [{"caption": "Synthesis result", "columns": ["quantity", "value"], "rows": rows}]
@@ -413,13 +433,12 @@ def _verification_section(design, certificate, run: Verification, figures, index
     rate = certificate.spectral_radius if np.isfinite(certificate.spectral_radius) else None
     last = len(h.trials) - 1
     names = _axis_names(design, h)
+    rates = _rate_lines(certificate, run.label, h.error_norm)
     figs = [
         {"title": f"Error norm per trial ({run.label})", "svg": figures.error_norm_figure(
             {f"simulated ({run.label})": h.error_norm, _prediction_label(design.law): a.predicted_error_norm},
-            lines=_rate_lines(certificate, run.label, h.error_norm), ylabel=names["norm"]),
-         "caption": f"2-norm of the trial error on the {run.label} (log scale). Dashed: the certified bound "
-                    "sigma^k of the design model where ||M||_2 < 1 (every trial must stay under it); dotted: "
-                    "rho^k, the asymptotic rate (not a bound); dash-dotted: the observed per-trial rate."},
+            lines=rates["lines"], guides=rates["guides"], ylabel=names["norm"]),
+         "caption": rates["caption"]},
         {"title": f"Reference and output ({run.label})", "svg": figures.tracking_figure(
             h.t, h.reference, {"trial 0": h.trials[0].y, f"trial {last}": h.trials[-1].y},
             channel_names=names["output"], time_unit=names["time"]),

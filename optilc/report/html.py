@@ -22,6 +22,7 @@ every key below is required (a missing one raises :class:`jinja2.UndefinedError`
         "libraries": {name: version_str},    # shown in a collapsible <details>, in dict order
         "spec_text": str,                    # the spec's YAML, shown collapsed
       },
+      "timings": [[str, str]],               # run times: with the date, what differs between runs
       "review": None | {                     # the verdict box at the top (None: "not reviewed")
         "verdict": "accept" | "warn" | "reject", "word": str, "meaning": str,
         "deciding": [str],                   # the one or two findings that decide it

@@ -201,6 +201,7 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
     if review is not None:
         sections.insert(0, review_section(review))
     context = {
+        "timings": _timings(design, robot),
         "title": f"optilc design report: {spec.name}",
         "review": None if review is None else review_headline(review),
         "header": {"optilc_version": __version__, "date": date, "spec_name": spec.name,
@@ -210,6 +211,17 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         "sections": sections,
     }
     return ReportModel(context=context, summary=summary)
+
+
+def _timings(design, robot) -> list:
+    """``[[what, duration text]]``: the only numbers of the page that change from run to run (with the date)."""
+    rows = []
+    solve_time = getattr(design.synthesis, "solve_time", None)
+    if solve_time is not None:
+        rows.append(["synthesis solver", f"{solve_time:.3g} s"])
+    if robot is not None:
+        rows.append(["mean time per trial of the primary law", f"{robot.trial_seconds:.3g} s"])
+    return rows
 
 
 def _summary_line(certificate, history, review) -> str:

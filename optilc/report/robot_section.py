@@ -189,7 +189,7 @@ def _integration_section(design, study) -> dict:
         paragraphs=[f"RK4 with {plant.substeps} sub-step(s) per {plant.dt * 1e3:g} ms sample (step "
                     f"{check.step * 1e3:g} ms), torques held over the sample; one trial is one call of a CasADi "
                     f"Function (mapaccum of the loop step over {design.samples} samples, virtual machine, no JIT). "
-                    f"Mean time per trial of the primary law {study.trial_seconds:.3g} s."],
+                    "The mean time per trial is listed under the run times at the top of the page."],
         tables=[{"caption": "Step-halving check (primary law, final trial inputs)",
                  "columns": ["sub-steps", "doubled", "max |q(h) - q(h/2)| (rad)", "tolerance (rad)", "passed"],
                  "rows": [[plant.substeps, 2 * plant.substeps, check.max_change, check.tolerance, check.passed]]}],

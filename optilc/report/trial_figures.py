@@ -50,6 +50,7 @@ def error_norm_figure(
     rate_label: str = "theory",
     ylabel: str = "error 2-norm",
     lines: Mapping[str, float] | None = None,
+    guides: Mapping[str, np.ndarray] | None = None,
 ) -> str:
     """Per-trial error norms against the trial index, on a logarithmic axis.
 
@@ -67,6 +68,9 @@ def error_norm_figure(
         Further geometric lines ``||e_0|| * rate**k`` (legend ``"<label>: 0.508 per trial"``),
         drawn dashed, dotted and dash-dotted in turn: e.g. the certified bound ``sigma``, the
         asymptotic rate ``rho`` and the observed rate. NaN rates are left out.
+    guides : dict of str to (K+1,) ndarray, optional
+        Further grey lines given point by point (NaN: not drawn there), e.g. the observed rate
+        over the trials it was measured on; styled after ``lines``.
     ylabel : str
         Label of the y axis (put the unit here if the norm has one).
 
@@ -91,7 +95,9 @@ def error_norm_figure(
     for label, value in (lines or {}).items():
         if value is not None and np.isfinite(value) and first.size:
             references[f"{label}: {float(value):.3g} per trial"] = first[0] * float(value) ** np.arange(trials)
-    floor = _log_floor(list(curves.values()) + list(references.values()))
+    for label, values in (guides or {}).items():
+        references[label] = np.asarray(values, dtype=float)
+    floor = _log_floor(list(curves.values()) + [v[np.isfinite(v)] for v in references.values()])
 
     fig = Figure(figsize=FIGSIZE, layout="constrained")
     ax = fig.add_subplot()
@@ -101,7 +107,7 @@ def error_norm_figure(
                 marker=SERIES_MARKERS[i % len(SERIES_MARKERS)], markersize=4 + 1.5 * (i > 0),
                 fillstyle="full" if i == 0 else "none", linewidth=1.2, label=name)
     for (label, values), style in zip(references.items(), ("--", ":", "-.", (0, (1, 3)))):
-        ax.plot(np.arange(trials), _for_log_axis(values, floor), linestyle=style, color="0.3", label=label)
+        ax.plot(np.arange(values.size), _for_log_axis(values, floor), linestyle=style, color="0.3", label=label)
     ax.set_yscale("log")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("trial k")

@@ -343,16 +343,39 @@ def peak_findings(history, actuator, t, zeros=None) -> list:
         findings.append(_finding("input_peak", "pass", None, t.peak_warn, "design model",
                                  f"Not computed: trial 0 applies no input and the plant's static gain is not known; "
                                  f"the last trial's peak is {last:.4g}."))
-    limits = [] if actuator is None else [np.asarray(v, dtype=float) for v in (actuator.lower, actuator.upper)
-                                          if v is not None]
-    if limits:
-        reach = max(float(np.max(np.abs(history.trials[-1].u) / np.max(np.abs(v)))) for v in limits)
+    reach = _limit_reach(history.trials[-1].u, actuator)
+    if reach is not None:
         severity = "warn" if reach >= t.limit_fraction else "pass"
         findings.append(_finding("input_peak", severity, reach, t.limit_fraction, "design model",
-                                 f"The last trial's input reaches {reach:.0%} of the actuator limit"
+                                 f"The last trial's input reaches {reach:.0%} of the actuator's range"
                                  + (": it saturates, and the linear certificate does not hold there." if severity ==
                                     "warn" else ".")))
     return findings
+
+
+def _limit_reach(u: np.ndarray, actuator) -> float | None:
+    """How far into the actuator's range the input goes: 1 at a limit (None without limits).
+
+    Measured from the middle of [lower, upper] (or from 0 towards a one-sided limit), per channel:
+    ``|u - m| / half-width``, the largest over samples and channels.
+    """
+    if actuator is None or (actuator.lower is None and actuator.upper is None):
+        return None
+    u = np.asarray(u, dtype=float)
+    nu = u.shape[1]
+    lower = None if actuator.lower is None else np.broadcast_to(np.asarray(actuator.lower, dtype=float), (nu,))
+    upper = None if actuator.upper is None else np.broadcast_to(np.asarray(actuator.upper, dtype=float), (nu,))
+    if lower is not None and upper is not None:
+        middle, half = (upper + lower) / 2, (upper - lower) / 2
+        return float(np.max(np.abs(u - middle) / half))
+    reach = []
+    if upper is not None:
+        reach.append(np.where(upper > 0, np.max(u, axis=0) / np.where(upper > 0, upper, 1.0),
+                              np.where(np.max(u, axis=0) >= upper, 1.0, 0.0)))
+    if lower is not None:
+        reach.append(np.where(lower < 0, np.min(u, axis=0) / np.where(lower < 0, lower, 1.0),
+                              np.where(np.min(u, axis=0) <= lower, 1.0, 0.0)))
+    return float(np.max(reach))
 
 
 def _static_input_peak(history, zeros) -> float | None:

@@ -4,10 +4,28 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["alternation", "high_frequency_share", "observed_rate", "stall_point"]
+__all__ = ["alternation", "decay_region", "high_frequency_share", "observed_rate", "stall_point"]
 
 #: The decay is measured while the excess over the floor is above this share of its start.
-DECAY_REGION = 0.05
+DECAY_REGION = 0.01
+
+
+def decay_region(norms: np.ndarray) -> tuple[int, int] | None:
+    """``(p, q)``: the trials over which the error decays towards its floor (see :func:`observed_rate`).
+
+    None for fewer than two trials, non-finite norms, or norms that do not decay.
+    """
+    n = np.asarray(norms, dtype=float)
+    if n.size < 2 or not np.all(np.isfinite(n)):
+        return None
+    peak = int(np.argmax(n))
+    excess = n - n[-1]
+    if peak == n.size - 1 or excess[peak] <= 0:
+        return None
+    end = peak + 1
+    while end + 1 < n.size - 1 and excess[end + 1] > DECAY_REGION * excess[peak]:
+        end += 1
+    return peak, end
 
 
 def observed_rate(norms: np.ndarray) -> float:
@@ -15,8 +33,10 @@ def observed_rate(norms: np.ndarray) -> float:
 
     With the floor ``f = ||e_K||`` (the last trial) and the excess ``x_k = ||e_k|| - f``, the
     decay region runs from the largest norm ``p`` to the last trial ``q`` whose excess is still
-    above ``DECAY_REGION x_p``; the rate is the geometric mean ``(x_q / x_p)^(1 / (q - p))``,
-    so a stall at a non-zero limit (Q-filter, bounds, noise) does not count as slow decay.
+    above ``DECAY_REGION x_p`` (at least one trial after p); the rate is the geometric mean
+    ``(x_q / x_p)^(1 / (q - p))``, so a stall at a non-zero limit (Q-filter, bounds, noise) does
+    not count as slow decay. The line ``f + x_p rate^(k - p)``, k = p ... q, passes through the
+    simulated norms at both ends.
 
     Parameters
     ----------
@@ -32,18 +52,15 @@ def observed_rate(norms: np.ndarray) -> float:
     n = np.asarray(norms, dtype=float)
     if n.size < 2 or not np.all(np.isfinite(n)):
         return float("nan")
-    peak = int(np.argmax(n))
-    if peak == n.size - 1:
-        return float(n[-1] / n[-2]) if n[-2] > 0 else float("inf")
-    excess = n - n[-1]
-    if excess[peak] <= 0:
+    region = decay_region(n)
+    if region is None:
+        peak = int(np.argmax(n))
+        if peak == n.size - 1:
+            return float(n[-1] / n[-2]) if n[-2] > 0 else float("inf")
         return 1.0
-    end = peak
-    while end + 1 < n.size - 1 and excess[end + 1] > DECAY_REGION * excess[peak]:
-        end += 1
-    if end == peak:  # the excess falls below DECAY_REGION in one trial
-        return float(max(excess[peak + 1], 0.0) / excess[peak])
-    return float((excess[end] / excess[peak]) ** (1.0 / (end - peak)))
+    p, q = region
+    excess = n - n[-1]
+    return float((max(excess[q], 0.0) / excess[p]) ** (1.0 / (q - p)))
 
 
 def stall_point(norms: np.ndarray, ratio: float) -> int | None:
