@@ -5,7 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from optilc import cli
+from optilc.spec import safe_yaml
 
 DESIGNS = Path(__file__).resolve().parents[1] / "designs"
 
@@ -21,6 +24,25 @@ def test_schema_is_the_pydantic_schema_without_loader_fields(capsys):
     assert {"name", "plant", "task", "learning", "verify"} <= set(schema["properties"])
     assert not {"source_path", "sha256"} & set(schema["properties"])
     assert set(schema["required"]) == {"name", "plant", "task", "learning"}
+
+
+@pytest.mark.parametrize("path", sorted(DESIGNS.glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_shipped_design_validates_against_the_schema(path, capsys):
+    import jsonschema
+
+    schema = _schema(capsys)
+    document = safe_yaml.parse(path.read_text(encoding="utf-8"), str(path))
+    jsonschema.validate(document, schema)  # raises ValidationError with the path of the offending key
+
+
+def test_the_schema_refuses_an_unknown_key(capsys):
+    import jsonschema
+
+    schema = _schema(capsys)
+    document = safe_yaml.parse((DESIGNS / "example_5_1.yaml").read_text(encoding="utf-8"), "x")
+    document["learning"]["etaa"] = 1
+    with pytest.raises(jsonschema.ValidationError, match="Additional properties are not allowed"):
+        jsonschema.validate(document, schema)
 
 
 def test_help_lists_examples_and_every_exit_code(capsys):

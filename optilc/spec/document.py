@@ -12,7 +12,7 @@ import typing
 from pathlib import Path
 from typing import Annotated, Literal, Optional
 
-from pydantic import BeforeValidator, Field
+from pydantic import BeforeValidator, Field, WithJsonSchema
 from pydantic_core import PydanticCustomError
 
 from optilc.spec.fields import SpecModel
@@ -66,7 +66,9 @@ def _units(value):
 
 
 UnitText = Annotated[str, BeforeValidator(_unit)]
-Units = Annotated[Optional[tuple[str, ...]], BeforeValidator(_units)]
+Units = Annotated[Optional[tuple[str, ...]], BeforeValidator(_units), WithJsonSchema({
+    "description": "one unit for every channel, or a list of one per channel",
+    "anyOf": [{"type": "string"}, {"type": "array", "items": {"type": "string"}, "minItems": 1}, {"type": "null"}]})]
 
 
 class UnitsSpec(SpecModel):

@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import Annotated, Any, Union
 
 import numpy as np
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag, WithJsonSchema, model_validator
 from pydantic_core import PydanticCustomError
 
 from optilc.errors import SpecError
@@ -124,9 +124,20 @@ def _coefficient(value: Any) -> float | str:
 Number = Annotated[float, BeforeValidator(_number)]
 Integer = Annotated[int, BeforeValidator(_integer)]
 #: Coefficients highest power first; an entry may be text, an expression of task.variables.
-Polynomial = Annotated[tuple[Union[float, str], ...], BeforeValidator(_polynomial)]
-Matrix = Annotated[tuple[tuple[float, ...], ...], BeforeValidator(_matrix)]
-Gain = Annotated[Union[float, tuple[tuple[float, ...], ...]], BeforeValidator(_gain)]
+Polynomial = Annotated[tuple[Union[float, str], ...], BeforeValidator(_polynomial), WithJsonSchema({
+    "description": "coefficients, highest power first (numbers, or expressions of task variables), or "
+                   "{roots: [...], gain: number}",
+    "anyOf": [{"type": "array", "minItems": 1, "items": {"type": ["number", "string"]}},
+              {"type": "object", "required": ["roots"], "additionalProperties": False,
+               "properties": {"roots": {"type": "array", "items": {"type": ["number", "string"]}},
+                              "gain": {"type": "number"}}}]})]
+_MATRIX_SCHEMA = [{"type": "array", "items": {"type": "number"}},
+                  {"type": "array", "items": {"type": "array", "items": {"type": "number"}}}]
+Matrix = Annotated[tuple[tuple[float, ...], ...], BeforeValidator(_matrix), WithJsonSchema({
+    "description": "a matrix: a list of rows (a flat list is one row)", "anyOf": _MATRIX_SCHEMA})]
+Gain = Annotated[Union[float, tuple[tuple[float, ...], ...]], BeforeValidator(_gain), WithJsonSchema({
+    "description": "a number, or a matrix (a list of rows; a flat list is one row)",
+    "anyOf": [{"type": "number"}, *_MATRIX_SCHEMA]})]
 
 
 Positive = Annotated[float, Field(gt=0), BeforeValidator(_number)]
@@ -219,6 +230,11 @@ Signal = Annotated[
           Annotated[CsvSignal, Tag("csv")]],
     Discriminator(_signal_kind),
     BeforeValidator(_signal),
+    WithJsonSchema({"description": "a number, an expression of t and k (docs/spec.md, Signals), or a CSV column",
+                    "anyOf": [{"type": "number"}, {"type": "string"},
+                              {"type": "object", "required": ["csv"], "additionalProperties": False,
+                               "properties": {"csv": {"type": "string"}, "column": {"type": ["integer", "string"]},
+                                              "skip_header": {"type": "integer", "minimum": 0}}}]}),
 ]
 #: One signal, or one per channel (a list) for MIMO loops.
 Signals = Annotated[
