@@ -71,6 +71,20 @@ def _prefix_ids(svg: str) -> str:
 # --------------------------------------------------------------------------------------------
 # Input checks
 # --------------------------------------------------------------------------------------------
+def outside_legend(ax, **options) -> None:
+    """The axes' legend below the figure's axes, in two columns, so it never covers a curve.
+
+    It is a figure legend placed ``outside lower center`` (constrained layout makes room for it
+    and the figure keeps its width); ``options`` go to ``Figure.legend``.
+    """
+    handles, labels = ax.get_legend_handles_labels()
+    if not handles:
+        return
+    columns = options.pop("ncol", 1 if max(len(label) for label in labels) > 38 else 2)
+    ax.figure.legend(handles, labels, loc="outside lower center", ncol=columns,
+                     fontsize=options.pop("fontsize", "small"), frameon=False, **options)
+
+
 def _nonempty(mapping: Mapping[str, object], name: str) -> None:
     """Raise if a dict of series is empty."""
     if len(mapping) == 0:

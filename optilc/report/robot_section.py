@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from optilc.report.figure_common import outside_legend
 from optilc.report.sections import section
 
 __all__ = ["robot_sections", "robot_summary"]
@@ -223,7 +224,7 @@ def _per_joint_figure(figures, t: np.ndarray, series: dict, ylabel: str) -> str:
     for i, ax in enumerate(axes):
         ax.set_ylabel(ylabel.format(i=i + 1))
         ax.grid(True, alpha=0.5)
-    axes[0].legend(fontsize="small", ncol=len(series))
+    outside_legend(axes[0])
     axes[-1].set_xlabel("t (s)")
     return figures.figure_to_svg(fig)
 
@@ -247,6 +248,6 @@ def _estimates_figure(figures, series: dict, truth: np.ndarray) -> str:
         ax.set_ylabel(f"{_THETA_NAMES[kind]}\n({_THETA_UNITS[kind]})", fontsize="small")
         ax.grid(True, alpha=0.5)
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    axes[0].legend(fontsize="x-small", ncol=2)
+    outside_legend(axes[0], fontsize="x-small")
     axes[-1].set_xlabel("trial j (estimate at the end of the trial; dashed: true value)")
     return figures.figure_to_svg(fig)

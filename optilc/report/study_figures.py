@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from optilc.errors import DimensionError
-from optilc.report.figure_common import FIGSIZE, SERIES_MARKERS, _nonempty, _vector, figure_to_svg
+from optilc.report.figure_common import FIGSIZE, SERIES_MARKERS, _nonempty, _vector, figure_to_svg, outside_legend
 
 #: Relative distance under which two eigenvalues count as one (multiplicity annotation).
 EIGENVALUE_RTOL = 1e-9
@@ -176,7 +176,7 @@ def gain_sweep_figure(
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.6)
-    ax.legend(loc="best", fontsize="small")
+    outside_legend(ax)
     return figure_to_svg(fig)
 
 
@@ -278,7 +278,7 @@ def delay_sweep_figure(
         ax.grid(True, which="major", alpha=0.6)
         if log_gains:
             ax.set_xscale("log")
-    axes[0].legend(fontsize="small", loc="best")
+    outside_legend(axes[0])
     axes[1].set_xlabel("learning gain eta (bars: admissible range of each delay)")
     return figure_to_svg(fig)
 

@@ -17,6 +17,7 @@ from optilc.report.figure_common import (
     _nonempty,
     _vector,
     figure_to_svg,
+    outside_legend,
 )
 
 #: Height added per extra channel panel, inches.
@@ -115,7 +116,7 @@ def error_norm_figure(
     ax.grid(True, which="major", alpha=0.6)
     ax.grid(True, which="minor", alpha=0.2)
     if len(curves) > 1 or references:
-        ax.legend(loc="best", fontsize="small", framealpha=0.85)
+        outside_legend(ax)
     return figure_to_svg(fig)
 
 
@@ -190,7 +191,7 @@ def _signals_figure(
         ax.grid(True, alpha=0.6)
     axes[-1].set_xlabel(f"time [{time_unit}]")
     if len(arrays) + (reference is not None) > 1:
-        axes[0].legend(loc="best")
+        outside_legend(axes[0])
     return figure_to_svg(fig)
 
 
