@@ -29,7 +29,7 @@ from pathlib import Path
 
 from optilc.errors import SpecError
 from optilc.models.lifted import DENSE_LIMIT
-from optilc.spec.fields import MAX_ORDER
+from optilc.spec.sizes import MAX_ORDER
 
 __all__ = ["DEFAULT_MINUTES", "MAX_CHANNELS", "MAX_ORDER", "MEMORY_FRACTION", "Budget", "Estimate", "Part",
            "available_memory", "check", "estimate"]

@@ -19,11 +19,9 @@ from pydantic_core import PydanticCustomError
 from optilc.errors import SpecError
 from optilc.spec import expressions as expr
 from optilc.spec.expressions import from_roots
+from optilc.spec.sizes import MAX_ORDER
 
-__all__ = ["MAX_ORDER", "CsvSignal", "SpecModel"]
-
-#: States of a plant or controller, and so the degree of a polynomial (docs/spec.md, "Size limits").
-MAX_ORDER = 200
+__all__ = ["CsvSignal", "SpecModel"]
 
 
 # ---------------------------------------------------------------------------------------------
