@@ -90,3 +90,14 @@ def test_numbers_follow_the_yaml_1_2_float_rule(text, value):
 def test_an_exponent_without_a_dot_reaches_the_spec_as_a_number():
     text = (REPO / "designs" / "example_5_1.yaml").read_text().replace("eta: 9.2", "eta: 92e-1")
     assert spec.loads(text).learning.eta == pytest.approx(9.2)
+
+
+def test_a_plant_of_order_30000_is_refused_in_seconds():
+    # libyaml's C parser reads the 30,000 roots in about 0.4 s here (pure-Python pyyaml: about 15 s); the
+    # plant-order limit then refuses them. The bound is a safety net, not a benchmark.
+    text = (REPO / "designs" / "example_5_1.yaml").read_text().replace(
+        "den: {roots: [-1, -2, -9.5]}", "den: {roots: [" + ", ".join(["-1"] * 30_000) + "]}")
+    started = time.perf_counter()
+    with pytest.raises(SpecError, match=r"^plant\.den: roots: expected at most 200 roots"):
+        spec.loads(text)
+    assert time.perf_counter() - started < 10

@@ -40,20 +40,25 @@ def parse(text: str, source_path: str):
     """
     import yaml
 
-    loader = _loader()
+    loader = _loader()(text)
     try:
-        node = yaml.compose(text, Loader=loader)
-    except yaml.YAMLError as error:
-        raise _yaml_error(error, source_path) from None
-    except RecursionError:
-        raise SpecError(f"{source_path}: expected at most {MAX_DEPTH} levels of nesting, got more") from None
-    if node is None:
-        return None
-    _check_nodes(node)
-    try:
-        data = loader(text).get_single_data()
-    except yaml.YAMLError as error:
-        raise _yaml_error(error, source_path) from None
+        try:
+            node = loader.get_single_node()
+        except yaml.YAMLError as error:
+            if "maximum nesting depth" in str(error):  # libyaml's own limit (1000 levels)
+                raise SpecError(f"{source_path}: expected at most {MAX_DEPTH} levels of nesting, got more") from None
+            raise _yaml_error(error, source_path) from None
+        except RecursionError:
+            raise SpecError(f"{source_path}: expected at most {MAX_DEPTH} levels of nesting, got more") from None
+        if node is None:
+            return None
+        _check_nodes(node)
+        try:
+            data = loader.construct_document(node)  # from the checked nodes: the text is parsed once
+        except yaml.YAMLError as error:
+            raise _yaml_error(error, source_path) from None
+    finally:
+        loader.dispose()
     _check_values(data, "")
     return data
 
@@ -70,10 +75,14 @@ def _yaml_error(error, source_path: str) -> SpecError:
 
 
 def _loader():
-    """A SafeLoader subclass that refuses duplicate keys (pyyaml keeps the last one)."""
+    """A safe loader that refuses duplicate keys (pyyaml keeps the last one).
+
+    It is built on libyaml's C parser (``CSafeLoader``) when pyyaml has it, which parses a large
+    document tens of times faster than the pure-Python parser; the checks are the same.
+    """
     import yaml
 
-    class Loader(yaml.SafeLoader):
+    class Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
         pass
 
     def construct_mapping(loader, node, deep=False):
@@ -84,7 +93,7 @@ def _loader():
                 raise yaml.constructor.ConstructorError(
                     None, None, f"duplicate key {key!r} (first at line {seen[key] + 1})", key_node.start_mark)
             seen[key] = key_node.start_mark.line
-        return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+        return yaml.constructor.SafeConstructor.construct_mapping(loader, node, deep=deep)
 
     Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, construct_mapping)
     # YAML 1.2's float rule: 1e-4 and 2E3 are numbers (YAML 1.1, pyyaml's default, wants a dot: 1.0e-4).
