@@ -41,8 +41,16 @@ def test_the_schema_refuses_an_unknown_key(capsys):
     schema = _schema(capsys)
     document = safe_yaml.parse((DESIGNS / "example_5_1.yaml").read_text(encoding="utf-8"), "x")
     document["learning"]["etaa"] = 1
-    with pytest.raises(jsonschema.ValidationError, match="Additional properties are not allowed"):
-        jsonschema.validate(document, schema)
+    errors = list(jsonschema.Draft202012Validator(schema).iter_errors(document))
+    assert errors, "an unknown key passed the schema"
+
+    def messages(error):
+        yield error.message
+        for child in error.context or ():
+            yield from messages(child)
+
+    # learning is a union over the laws: the p_type branch names the unknown key.
+    assert any("'etaa' was unexpected" in m for e in errors for m in messages(e))
 
 
 def test_help_lists_examples_and_every_exit_code(capsys):

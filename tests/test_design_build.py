@@ -305,8 +305,11 @@ COUNT = 12
 
 
 def first_order(domain: str | None, den: str) -> str:
+    # Without Example 5.1's feedback: K = (9.55 z - 3.55) / z around these plants is an unstable
+    # closed loop whose 123 Markov parameters overflow (refused, tests/test_numerical_guards.py).
     domain_key = "" if domain is None else f", domain: {domain}"
-    return edit((PLANT, f"plant: {{kind: transfer_function, num: [0.5], den: {den}{domain_key}, dt: 1.5}}"))
+    return edit((PLANT, f"plant: {{kind: transfer_function, num: [0.5], den: {den}{domain_key}, dt: 1.5}}"),
+                (FEEDBACK, ""))
 
 
 def test_discrete_transfer_function_markov_parameters(tmp_path):
@@ -343,7 +346,7 @@ def test_same_polynomials_differ_between_domains(tmp_path):
 @pytest.mark.parametrize("method", ["tustin", "foh", "euler"])
 def test_discretisation_method_matches_scipy(tmp_path, method):
     # tustin and foh give the plant a direct feedthrough: drop the (biproper) feedback K.
-    text = edit((FEEDBACK, ""), text=first_order("continuous", "[1, 0.5]"))
+    text = first_order("continuous", "[1, 0.5]")
     text = text.replace(", dt: 1.5}", f", dt: 1.5, method: {method}}}", 1)
     built = build_file(tmp_path, text)
     scipy_method = {"tustin": "bilinear", "foh": "foh", "euler": "euler"}[method]
