@@ -12,6 +12,7 @@ import pytest
 from optilc import analysis, cli, design, spec, studies
 from optilc.report.model import Verification
 from optilc.studies.review_signals import alternation, high_frequency_share, observed_rate, stall_point
+from tests.conftest import SHIPPED
 
 DESIGNS = Path(__file__).resolve().parents[1] / "designs"
 FINDING_KEYS = {"check", "severity", "value", "threshold", "model", "message"}
@@ -208,3 +209,32 @@ def test_units_label_the_axes_and_a_wrong_count_is_refused():
         design.build(spec.loads(text))
     with pytest.raises(SpecError, match=r"^units\.outputs: expected a unit of 1-20 letters"):
         spec.loads((DESIGNS / "example_5_1.yaml").read_text() + "units: {outputs: '<b>m</b>'}\n")
+
+
+MODEL_WORDS = ("design model", "plant", "arm", "simulated loop", "synthesis")
+
+
+@pytest.mark.parametrize("stem", SHIPPED)
+def test_every_shipped_report_states_only_true_plain_statements(stem, shipped_reports):
+    """Each shipped design's page: the verdict first, no Python reprs, every figure names its model."""
+    import html
+    import re
+
+    out = shipped_reports[stem]
+    page = (out / "report.html").read_text()
+    summary = json.loads((out / "summary.json").read_text())
+    review = summary["review"]
+    assert review["verdict"] in ("accept", "warn", "reject")
+    assert all(set(f) == FINDING_KEYS and f["severity"] in ("pass", "warn", "fail") for f in review["findings"])
+    assert page.index('id="verdict"') < page.index('class="summary"') < page.index("<main>")
+    assert f'class="verdict verdict-{review["verdict"]}"' in page
+    body = re.sub(r'<pre class="spec-text">.*?</pre>', "", re.sub(r"<svg.*?</svg>", "", page, flags=re.S), flags=re.S)
+    text = html.unescape(re.sub(r"<[^>]+>", " ", body))
+    for pattern in (r"\bNone\b", r"\bnan\b", r"\bNaN\b", r"array\(", r"\{'", r"\[\[", r"\d\.\d{9,}", r"n/a", r"\bTrue\b",
+                    r"\bFalse\b"):
+        found = re.search(pattern, text)
+        assert not found, f"{stem}: {pattern!r} in the page: ...{text[max(0, found.start() - 60):found.end() + 20]}..."
+    titles = re.findall(r"<figure>\s*<h3>(.*?)</h3>", page, flags=re.S)
+    assert titles, f"{stem}: no figures"
+    for title in titles:
+        assert any(word in title for word in MODEL_WORDS), f"{stem}: the figure {title!r} does not name its model"

@@ -82,9 +82,17 @@ class PdFeedback:
         return self.channels
 
     @property
+    def gain_text(self) -> str:
+        """L as text: ``5``, ``diag(30, 15, 4)``, or ``[a, b; c, d]`` when it is not diagonal."""
+        L = np.atleast_2d(self.L)
+        if np.count_nonzero(L - np.diag(np.diag(L))) == 0:  # diagonal: one gain per joint
+            gains = ", ".join(f"{g:.4g}" for g in np.diag(L))
+            return gains if L.shape[0] == 1 else f"diag({gains})"
+        return "[" + "; ".join(", ".join(f"{x:.4g}" for x in row) for row in L) + "]"
+
+    @property
     def description(self) -> str:
-        return (f"PD u_fb = L (e' + a e), a = {self.a:g} 1/s, "
-                f"L = {np.array2string(self.L, precision=4, separator=', ')}")
+        return f"PD u_fb = L (e' + a e), a = {self.a:g} 1/s, L = {self.gain_text}"
 
     def error_rate_term(self, e, e_rate):
         """CasADi ``z = e' + a e``."""

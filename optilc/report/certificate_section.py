@@ -53,13 +53,13 @@ def certificate_section(design, certificate, figures, *, frequency=None) -> dict
         ["plants covered", certificate.plants, "design model only" if certificate.robust is None else None],
     ]
     figs = [] if c.eigenvalues.size == 0 else [{
-        "title": "Eigenvalues of the iteration matrix", "svg": figures.eigenvalue_figure(c.eigenvalues),
+        "title": "Eigenvalues of the iteration matrix (design model)", "svg": figures.eigenvalue_figure(c.eigenvalues),
         "caption": f"Eigenvalues of {'I - H A' if c.domain == 'error' else 'Q (I - A H)'} and the unit "
                    "circle: all inside proves asymptotic convergence."}]
     sweep = _gain_sweep(design, certificate)
     if sweep is not None:
         gains, curves, marks = sweep
-        figs.append({"title": "Scalar gain sweep", "svg": figures.gain_sweep_figure(gains, curves, marks=marks),
+        figs.append({"title": "Scalar gain sweep (design model)", "svg": figures.gain_sweep_figure(gains, curves, marks=marks),
                      "caption": "Spectral radius and largest singular value of I - eta H against a scalar "
                                 "learning gain eta, for the assumed delay."})
     notes = []

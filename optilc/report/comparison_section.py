@@ -60,5 +60,5 @@ def comparison_section(schemes, figures, section) -> dict:
                                                         "max singular value", "error 2-norm, trial 0",
                                                         "error 2-norm, last trial", "trials to 1 % of trial 0"],
                  "rows": rows}],
-        figures=[{"title": "Error 2-norm per trial, every law", "svg": figures.error_norm_figure(curves),
+        figures=[{"title": "Error 2-norm per trial, every law (design model)", "svg": figures.error_norm_figure(curves),
                   "caption": "One curve per law, logarithmic axis."}])

@@ -132,7 +132,7 @@ def _prefilter_section(design, data: dict, history, figures) -> dict:
                           "they are not computed.")
     first, last = history.trials[0], history.trials[-1]
     k = len(history.trials) - 1
-    figs = [{"title": "Reference, pre-filtered and learned set-point", "svg": figures.tracking_figure(
+    figs = [{"title": "Reference, pre-filtered and learned set-point (design model)", "svg": figures.tracking_figure(
         history.t, history.reference, {"Q r (trial 0 set-point)": first.setpoint,
                                        f"learned set-point s = Q r + rho (trial {k})": last.setpoint,
                                        f"output y (trial {k})": last.y}),
@@ -260,7 +260,7 @@ def _synthesis_section(result) -> dict:
         points = np.asarray([[float(x) for x in point[:3]] for point in tradeoff])
         tables.append({"caption": "Rate / noise trade-off (target dynamics F = lambda I)",
                        "columns": ["lambda", "robust rate bound", "noise amplification"], "rows": points.tolist()})
-        figures_.append({"title": "Rate against noise amplification",
+        figures_.append({"title": "Rate against noise amplification (synthesis over the plant set)",
                          "svg": figures.gain_sweep_figure(points[:, 0], {"robust rate bound": points[:, 1],
                                                                           "noise amplification / 2": points[:, 2] / 2},
                                                           xlabel="target eigenvalue lambda"),
@@ -279,7 +279,7 @@ def _plant_set_section(certificate, figures) -> dict:
                     "plant; the certificate's spectral radius and singular value are the worst of these."],
         tables=[{"caption": "Per plant (recomputed in numpy)", "columns": ["plant", "spectral radius",
                                                                           "max singular value"], "rows": rows}],
-        figures=[{"title": "Per-plant rates", "svg": figures.rate_bars_figure(
+        figures=[{"title": "Per-plant rates (design model and covered plants)", "svg": figures.rate_bars_figure(
             labels, {"spectral radius": rho, "max singular value": sigma}),
             "caption": "Bars below the dashed line converge; below it for the singular value, monotonically."}])
 
@@ -296,7 +296,7 @@ def _noise_section(noise, figures) -> dict:
                     f"Sigma_u (I - A H)' + A W A', Sigma_e = H Sigma_u H' + W, with W the sensor noise as it "
                     f"reaches the measured error). Learning amplifies the noise by {noise.amplification:.3g} "
                     "(trace ratio); lower gains amplify less and converge slower."],
-        figures=[{"title": "Measured error RMS per trial", "svg": figures.error_norm_figure(
+        figures=[{"title": "Measured error RMS per trial (design model, noise runs)", "svg": figures.error_norm_figure(
             {"Monte Carlo mean": noise.measured_rms_mean, "95 % quantile": noise.measured_rms_high,
              "5 % quantile": noise.measured_rms_low, "predicted stationary": predicted,
              "without noise": noise.noise_free_rms}, ylabel="measured error RMS over the window"),

@@ -39,7 +39,7 @@ def gain_bounds_section(bounds, law, figures, section, *, along=None) -> dict:
     figs = []
     if bounds.g_low is not None:
         curves = {f"trial {k}": bounds.gains[k, :, 0, 0] for k in range(bounds.trials)}
-        figs.append({"title": "Instantaneous gain along the trials",
+        figs.append({"title": "Instantaneous gain along the trials (design model)",
                      "svg": figures.gain_trace_figure(curves, low=bounds.g_low, high=bounds.g_high),
                      "caption": f"g(t) = dy(t+{bounds.delay})/du_ff(t) from CasADi Jacobians of the loop step, "
                                 "along each simulated design-model trial."})

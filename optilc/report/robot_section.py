@@ -131,7 +131,7 @@ def _estimates_section(design, laws, study, figures) -> list[dict]:
                     "theta_hat^{j+1}(0) = theta_hat^j(T) across trials."],
         tables=[{"caption": "Estimates at the end of the final trial against the true values",
                  "columns": ["parameter", "true"] + [law.name for law, _ in adaptive], "rows": rows}],
-        figures=[{"title": "Estimates per trial", "svg": _estimates_figure(figures, series, truth),
+        figures=[{"title": "Estimates per trial (design arm)", "svg": _estimates_figure(figures, series, truth),
                   "caption": "Solid: first adaptive law, dotted: second; colours are joints."}])]
 
 
@@ -153,7 +153,7 @@ def _energy_section(design, laws, study, figures) -> dict:
         tables=[{"caption": "V^j and int z'Lz dt per trial",
                  "columns": ["trial"] + [f"V, {name}" for name in names] + [f"int z'Lz, {name}" for name in names],
                  "rows": rows}],
-        figures=[{"title": "Trial energy V^j", "svg": figures.error_norm_figure(
+        figures=[{"title": "Trial energy V^j (design arm)", "svg": figures.error_norm_figure(
             {name: e.energy for name, e in zip(names, energies, strict=True)}, ylabel="V^j"),
             "caption": "Log axis."}],
         notes=notes)
@@ -172,7 +172,7 @@ def _arm_section(design, laws) -> dict:
     return section(
         "robot-arm", "Arm, loop and laws",
         paragraphs=[f"{arm.n}-link planar arm, {plane}; PD feedback u_f = L z, z = e' + a e with a = {feedback.a:g} "
-                    f"1/s and L = {np.array2string(feedback.L, precision=4, separator=', ')} N m s/rad; the "
+                    f"1/s and L = {feedback.gain_text} N m s/rad; the "
                     f"controller runs at {plant.dt * 1e3:g} ms (zero-order hold)."],
         tables=[{"caption": "Arm parameters (per link; joint angles relative, horizontal plane unless gravity > 0)",
                  "columns": ["link", "mass (kg)", "length (m)", "centre of mass (m)", "inertia about c.o.m. (kg m^2)",

@@ -94,7 +94,7 @@ def delay_study_section(study, figures) -> dict:
     rho = {f"d = {c.delay}": c.spectral_radius for c in study.cases}
     sigma = {f"d = {c.delay}": c.max_singular_value for c in study.cases}
     ranges = {f"d = {c.delay}": (_pair(c.eta_range_asymptotic), _pair(c.eta_range_monotone)) for c in study.cases}
-    figs = [{"title": "Gain sweep per assumed delay",
+    figs = [{"title": "Gain sweep per assumed delay (design model)",
              "svg": figures.delay_sweep_figure(study.gains, rho, sigma, ranges=ranges, marks={"simulated eta": study.eta},
                                                log_gains=study.spacing == "log"),
              "caption": "Spectral radius (top) and largest singular value (bottom) of I - eta H' for each assumed "
@@ -175,7 +175,7 @@ def identification_section(study, figures) -> dict:
     figs = []
     if siso:
         se = study.interval_standard_errors[:, 0, 0]
-        figs.append({"title": "Estimated Markov parameters", "svg": figures.markov_estimate_figure(
+        figs.append({"title": "Estimated Markov parameters (one excited trial of the simulated loop)", "svg": figures.markov_estimate_figure(
             study.true_markov[:, 0, 0], e.markov[:, 0, 0], study.interval_low[:, 0, 0], study.interval_high[:, 0, 0],
             threshold=e.z * se),
             "caption": f"Estimate with its {100 * e.confidence:.3g} % interval and the true h_k; inside the grey band a "
@@ -241,20 +241,20 @@ def monte_carlo_section(study, figures, spec, *, linearised: bool = False) -> di
              ["spectral radius of the iteration", p.spectral_radius]]
     predicted = np.full(trials, study.predicted_rms)
     figs = [
-        {"title": "Error RMS per trial", "svg": figures.error_norm_figure(
+        {"title": "Error RMS per trial (design model, Monte Carlo runs)", "svg": figures.error_norm_figure(
             {"measured, Monte Carlo mean": study.measured_rms_mean, "measured, 95 % quantile": study.measured_rms_high,
              "measured, 5 % quantile": study.measured_rms_low, "measured, predicted stationary": predicted,
              "true error r - y, Monte Carlo mean": study.true_rms_mean,
              "true, predicted stationary": np.full(trials, study.predicted_true_rms),
              "without noise": study.noise_free_rms}, ylabel="error RMS over the window"),
          "caption": "The repetitive error is learned away; what remains is the floor the covariance predicts."},
-        {"title": "Variance profile of the measured error (last trial)", "svg": figures.variance_profile_figure(
+        {"title": "Variance profile of the measured error (design model, last trial)", "svg": figures.variance_profile_figure(
             study.window_times, {"Monte Carlo, measured error": study.measured_variance}, study.predicted_variance,
             band=(study.band_low, study.band_high), stationary=study.stationary_variance,
             ylabel="variance of e_measured(t)"),
          "caption": "Per-sample variance over the runs (about the noise-free run) against diag(Sigma_m); the "
                     "shaded band holds the estimate with 90 % probability per sample if the prediction is right."},
-        {"title": "Variance profile of the true error (last trial)", "svg": figures.variance_profile_figure(
+        {"title": "Variance profile of the true error (design model, last trial)", "svg": figures.variance_profile_figure(
             study.window_times, {"Monte Carlo, true error": study.true_variance}, study.predicted_true_variance,
             stationary=study.stationary_true_variance, ylabel="variance of e(t) = r(t) - y(t)"),
          "caption": "The true error differs from the measured one by the sensor noise n: its covariance has "
