@@ -3,10 +3,9 @@ every shipped design (``shipped_reports``, designed once per test session)."""
 
 from __future__ import annotations
 
-import contextlib
-import io
+import subprocess
+import sys
 import time
-import traceback
 from pathlib import Path
 
 import numpy as np
@@ -23,10 +22,10 @@ class ShippedReports(dict):
 
     Attributes
     ----------
-    codes : dict of str to int or None
+    codes : dict of str to int
         The exit code of ``optilc design SPEC --out DIR --quiet --strict``: 0, or 3
-        (``cli.EXIT_REJECTED``) when the design review rejects the design (the report is written);
-        None when the CLI raised (the traceback is in ``stderr``).
+        (``cli.EXIT_REJECTED``) when the design review rejects the design (the report is written).
+    stdout : dict of str to str
     stderr : dict of str to str
         What the CLI printed on stderr (with ``--quiet``: the verdict line, or the error).
     seconds : dict of str to float
@@ -37,6 +36,7 @@ class ShippedReports(dict):
         super().__init__()
         self.codes: dict[str, int | None] = {}
         self.stderr: dict[str, str] = {}
+        self.stdout: dict[str, str] = {}
         self.seconds: dict[str, float] = {}
 
 
@@ -44,10 +44,10 @@ class ShippedReports(dict):
 def shipped_reports(tmp_path_factory) -> ShippedReports:
     """Every shipped design, designs/*.yaml, designed once with the real CLI into a temporary folder.
 
-    Runs ``optilc design designs/STEM.yaml --out TMP/STEM --quiet --strict`` in this process
-    (``optilc.cli.main``; about 4-5 minutes for all of them on two cores), so a test that only reads
-    a shipped design's ``summary.json`` or ``report.html`` does not design it again. ``--strict``
-    changes nothing but the exit code of a rejected design (3 instead of 0).
+    Runs the real console command ``optilc design designs/STEM.yaml --out TMP/STEM --quiet
+    --strict`` (a subprocess; about 3-5 minutes for all of them on two cores), so a test that only
+    reads a shipped design's ``summary.json`` or ``report.html`` does not design it again.
+    ``--strict`` changes nothing but the exit code of a rejected design (3 instead of 0).
 
     Returns
     -------
@@ -56,22 +56,17 @@ def shipped_reports(tmp_path_factory) -> ShippedReports:
         when the design succeeded. The exit codes and stderr are in ``.codes`` and ``.stderr``.
         A design that fails is recorded, not raised: the tests that read it fail, the others run.
     """
-    from optilc import cli
-
+    optilc = str(Path(sys.executable).parent / "optilc")  # the console script pip installed
     root = tmp_path_factory.mktemp("shipped")
     reports = ShippedReports()
     for stem in SHIPPED:
         out = root / stem
-        stderr = io.StringIO()
         started = time.perf_counter()
-        with contextlib.redirect_stderr(stderr):
-            try:
-                code = cli.main(["design", str(DESIGNS / f"{stem}.yaml"), "--out", str(out), "--quiet", "--strict"])
-            except Exception:  # a bug, not an exit code: kept for the tests that read this design
-                code = None
-                traceback.print_exc(file=stderr)
+        made = subprocess.run([optilc, "design", str(DESIGNS / f"{stem}.yaml"), "--out", str(out), "--quiet",
+                               "--strict"], capture_output=True, text=True, timeout=600)
         reports.seconds[stem] = time.perf_counter() - started
-        reports[stem], reports.codes[stem], reports.stderr[stem] = out, code, stderr.getvalue()
+        reports[stem], reports.codes[stem], reports.stderr[stem] = out, made.returncode, made.stderr
+        reports.stdout[stem] = made.stdout
     return reports
 
 

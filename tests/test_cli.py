@@ -27,6 +27,7 @@ import scipy.signal
 
 import optilc
 from optilc import cli
+from tests.conftest import SHIPPED
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "designs" / "example_5_1.yaml"
@@ -496,17 +497,19 @@ def test_failed_exchange_keeps_the_old_report_and_leaves_no_sibling(short_spec, 
     assert not [p.name for p in tmp_path.iterdir() if ".optilc-" in p.name]
 
 
-@pytest.mark.parametrize("design", sorted((REPO / "designs").glob("*.yaml")), ids=lambda p: p.stem)
-def test_every_design_in_designs_validates_and_designs(design, tmp_path):
-    # End to end on every documented design: the real console command, exit 0, both files.
+@pytest.mark.parametrize("stem", SHIPPED)
+def test_every_design_in_designs_validates_and_designs(stem, shipped_reports):
+    # End to end on every documented design: the real console command (validate here; design in the
+    # shipped_reports fixture, with --strict), exit 0 (3: rejected by the review), both files.
     optilc = str(Path(sys.executable).parent / "optilc")
-    checked = subprocess.run([optilc, "validate", str(design)], capture_output=True, text=True, timeout=60)
+    checked = subprocess.run([optilc, "validate", str(REPO / "designs" / f"{stem}.yaml")], capture_output=True,
+                             text=True, timeout=60)
     assert checked.returncode == 0, checked.stderr
-    out = tmp_path / design.stem
-    made = subprocess.run([optilc, "design", str(design), "--out", str(out), "--quiet"],
-                          capture_output=True, text=True, timeout=300)
-    assert made.returncode == 0, made.stderr
-    assert made.stdout == "" and re.fullmatch(VERDICT_LINE, made.stderr)
+    out = shipped_reports[stem]
     summary = json.loads((out / "summary.json").read_text())
+    expected = cli.EXIT_REJECTED if summary["review"]["verdict"] == "reject" else 0
+    assert shipped_reports.codes[stem] == expected, shipped_reports.stderr[stem]
+    assert shipped_reports.stdout[stem] == "" and re.fullmatch(VERDICT_LINE, shipped_reports.stderr[stem])
+    assert sorted(p.name for p in out.iterdir()) == sorted(REPORT_FILES)
     assert len(summary["verification"]["error_norm"]) == summary["verification"]["trials"] + 1
     assert summary["verification"]["error_norm"][-1] < summary["verification"]["error_norm"][0]
