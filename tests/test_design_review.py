@@ -238,3 +238,18 @@ def test_every_shipped_report_states_only_true_plain_statements(stem, shipped_re
     assert titles, f"{stem}: no figures"
     for title in titles:
         assert any(word in title for word in MODEL_WORDS), f"{stem}: the figure {title!r} does not name its model"
+
+
+def test_an_actuator_that_clips_the_command_is_a_warning():
+    # Example 5.1's last-trial input peaks at 30.6 (input_peak above); limits of +-20 clip it.
+    text = (DESIGNS / "example_5_1.yaml").read_text() + "actuator: {lower: -20, upper: 20}\n"
+    built = design.build(spec.loads(text))
+    problem = built.problem()
+    history = built.run()
+    run = Verification(label="design model", history=history, assessment=studies.assess(history, built.law, problem))
+    review = studies.review_design(analysis.certify(built.law, problem), [run], actuator=built.loop.actuator)
+    clipped = next(f for f in review.findings if f.check == "input_peak" and f.threshold == 0.0)
+    last = history.trials[-1]
+    share = np.mean(np.any(np.abs(last.u_ff + last.u_fb - last.u_applied) > 0, axis=1))
+    assert clipped.severity == "warn" and clipped.value == pytest.approx(share) and share > 0
+    assert "clipped" in clipped.message and review.verdict != "accept"

@@ -343,14 +343,32 @@ def peak_findings(history, actuator, t, zeros=None) -> list:
         findings.append(_finding("input_peak", "pass", None, t.peak_warn, "design model",
                                  f"Not computed: trial 0 applies no input and the plant's static gain is not known; "
                                  f"the last trial's peak is {last:.4g}."))
-    reach = _limit_reach(history.trials[-1].u, actuator)
+    last_trial = history.trials[-1]
+    reach = _limit_reach(last_trial.u, actuator)
     if reach is not None:
-        severity = "warn" if reach >= t.limit_fraction else "pass"
-        findings.append(_finding("input_peak", severity, reach, t.limit_fraction, "design model",
-                                 f"The last trial's input reaches {reach:.0%} of the actuator's range"
-                                 + (": it saturates, and the linear certificate does not hold there." if severity ==
-                                    "warn" else ".")))
+        clipped = _clipped_share(last_trial)
+        if clipped is not None and clipped > 0:
+            findings.append(_finding("input_peak", "warn", clipped, 0.0, "design model",
+                                     f"The actuator clipped the commanded input on {clipped:.1%} of the last trial's "
+                                     "samples: it saturates there, and the linear certificate does not hold; lower "
+                                     "the gain or give the law the limits (a constrained law)."))
+        else:
+            severity = "warn" if clipped is None and reach >= t.limit_fraction else "pass"
+            findings.append(_finding("input_peak", severity, reach, t.limit_fraction, "design model",
+                                     f"The last trial's input reaches {reach:.0%} of the actuator's range"
+                                     + (" and is never clipped." if clipped == 0 else
+                                        ": it may saturate." if severity == "warn" else ".")))
     return findings
+
+
+def _clipped_share(trial) -> float | None:
+    """Share of samples where the actuator's output differs from the command (None: not recorded)."""
+    applied = getattr(trial, "u_applied", None)
+    if applied is None or trial.setpoint is not None:
+        return None
+    commanded = trial.u_ff + trial.u_fb
+    scale = max(float(np.max(np.abs(commanded))), 1e-300)
+    return float(np.mean(np.any(np.abs(commanded - applied) > 1e-9 * scale, axis=1)))
 
 
 def _limit_reach(u: np.ndarray, actuator) -> float | None:
