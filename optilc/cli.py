@@ -257,7 +257,7 @@ def _design(args) -> int:
                                        progress=progress)
     robot = _robot_study(built, runs, schemes, trial_seconds=seconds[0] / (built.trials + 1), progress=progress)
     review = studies.review_design(certificate, runs, drawn=drawn, zeros=zeros, actuator=built.loop.actuator,
-                                   noisy=_noisy(loaded, problem))
+                                   noisy=_noisy(problem))
     model = report.build(built, certificate, runs, generalisation=generalised, drawn=drawn, noise=noise,
                          delay_study=delays, identification=identified, schemes=schemes, gain_bounds=bounds,
                          trajectory_iterations=along, robot=robot, review=review, frequency=frequency)
@@ -292,16 +292,16 @@ def _verdict_line(review) -> str:
     return f"optilc: verdict: {review.verdict}" + (f" ({deciding})" if deciding else " (every check passed)")
 
 
-def _noisy(loaded, problem) -> bool:
+def _noisy(problem) -> bool:
     """True when the trials carry measurement noise or disturbances that change from trial to trial."""
-    noise = getattr(loaded.verify, "noise", None)
-    std = getattr(noise, "output_std", 0.0) if noise is not None else 0.0
-    return bool(std) or (problem.disturbances is not None and problem.disturbances.varies_per_trial)
+    return problem.disturbances is not None and problem.disturbances.varies_per_trial
 
 
 def _zeros_progress(zeros, law: str, progress) -> None:
     """The zeros of the design map, before any trial runs (when one is near or outside the unit circle)."""
-    if zeros.computed and zeros.zeros.size and zeros.largest_magnitude >= 0.9:
+    from optilc.studies import Thresholds
+
+    if zeros.computed and zeros.zeros.size and zeros.largest_magnitude >= Thresholds().near_unit_circle:
         listed = ", ".join(f"{z.real:.3g}" if abs(z.imag) < 1e-9 else f"{z.real:.3g}{z.imag:+.3g}j"
                            for z in zeros.zeros[:4])
         progress(f"zeros of the design map near or outside the unit circle: {listed} ({law} learning; see the review)")

@@ -97,13 +97,9 @@ def _law_symbols(law, problem):
     frequencies = np.linspace(0.0, np.pi, POINTS)
     delay = law.init(problem).delay
     if getattr(law, "name", "") == "fir":
-        q_filter = 1.0
-        if law.q is not None:
-            from scipy.signal import freqz
+        from optilc.analysis.lifted_iteration import q_filter_magnitude
 
-            b, a = law.q.coefficients
-            q_filter = np.abs(freqz(b, a, worN=frequencies)[1]) ** 2  # zero-phase: |T|^2
-        return delay, law.frequency_response(frequencies), q_filter, frequencies
+        return delay, law.frequency_response(frequencies), q_filter_magnitude(law, frequencies), frequencies
     from optilc.models.lifted import is_long
 
     if is_long(problem.lifted(delay)):

@@ -224,6 +224,24 @@ def long_trial_convergence(lifted: LiftedSystem, gain) -> Convergence:
                        domain="error", method="frequency bound")
 
 
+def q_filter_magnitude(law, frequencies: np.ndarray):
+    """``|Q(e^{jw})|`` of a law's zero-phase Q-filter (``|T|^2`` of its Butterworth T), or 1 without one.
+
+    Parameters
+    ----------
+    law : LearningLaw
+        A law with a ``q`` attribute (the FIR law) holding ``coefficients`` ``(b, a)``, or ``None``.
+    frequencies : (F,) ndarray
+        rad/sample.
+    """
+    if getattr(law, "q", None) is None:
+        return 1.0
+    from scipy.signal import freqz
+
+    b, a = law.q.coefficients
+    return np.abs(freqz(b, a, worN=frequencies)[1]) ** 2
+
+
 def frequency_condition(law, lifted: LiftedSystem) -> Convergence:
     """Frequency-domain convergence condition of an FIR law on a long trial (no dense H).
 
@@ -233,16 +251,12 @@ def frequency_condition(law, lifted: LiftedSystem) -> Convergence:
     the spectral radius and the largest singular value (``method = "frequency condition"``) and
     is not a finite-N proof; no eigenvalues are computed.
     """
-    from scipy.signal import freqz
 
     n, d = lifted.samples, lifted.delay
     length = FREQUENCY_OVERSAMPLING * 2 ** int(np.ceil(np.log2(n)))
     symbol = np.fft.fft(lifted.markov_range(d, n)[:, 0, 0], n=length)[: length // 2 + 1]
     frequencies = np.linspace(0.0, np.pi, length // 2 + 1)
-    magnitude = 1.0
-    if law.q is not None:
-        b, a = law.q.coefficients
-        magnitude = np.abs(freqz(b, a, worN=frequencies)[1]) ** 2
+    magnitude = q_filter_magnitude(law, frequencies)
     bound = float(np.max(np.abs(magnitude * (1.0 - law.frequency_response(frequencies) * symbol))))
     return Convergence(iteration_matrix=None, eigenvalues=np.zeros(0, dtype=complex), spectral_radius=bound,
                        max_singular_value=bound, transient_peak=1.0 if bound < 1 else float("nan"),

@@ -16,10 +16,6 @@ import numpy as np
 
 __all__ = ["DesignZeros", "design_zeros"]
 
-#: A zero with ``|z| >= NEAR_UNIT_CIRCLE`` is "near or outside the unit circle".
-NEAR_UNIT_CIRCLE = 0.9
-
-
 @dataclass(frozen=True)
 class DesignZeros:
     """Zeros of the design map of a loop.
@@ -46,17 +42,6 @@ class DesignZeros:
     reason: str | None = None
     model: str = "design model"
     plant_static_gain: np.ndarray | None = None
-
-    @property
-    def outside(self) -> np.ndarray:
-        """Zeros with ``|z| > 1`` (non-minimum phase)."""
-        return self.zeros[np.abs(self.zeros) > 1.0]
-
-    @property
-    def near(self) -> np.ndarray:
-        """Zeros inside the unit circle with ``|z| >= NEAR_UNIT_CIRCLE``."""
-        magnitude = np.abs(self.zeros)
-        return self.zeros[(magnitude >= NEAR_UNIT_CIRCLE) & (magnitude <= 1.0)]
 
     @property
     def largest_magnitude(self) -> float:

@@ -241,9 +241,10 @@ def _summary_line(certificate, history, review) -> str:
                                               and f.model == "design model"), None)
     if rate is not None and rate.value is not None:
         trials += f" (observed rate {rate.value:.3g} per trial)"
+    from optilc.studies import Thresholds
     from optilc.studies.review_signals import stall_point
 
-    at = stall_point(np.asarray(history.error_norm, dtype=float), 0.9)
+    at = stall_point(np.asarray(history.error_norm, dtype=float), Thresholds().stall_ratio)
     if at is not None and history.error_norm[0] > 0:
         trials += f", no longer falling from trial {at} at {history.error_norm[-1] / history.error_norm[0]:.3g} of trial 0"
     return "; ".join(parts) + "; " + trials + "."

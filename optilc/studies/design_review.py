@@ -87,31 +87,20 @@ def review_design(certificate, runs, *, drawn=(), zeros=None, actuator=None, noi
     Review
     """
     t = thresholds
-    findings = [*convergence_findings(certificate), *zero_findings(zeros, certificate.law, t)]
+    nominal = runs[0].history
+    chatter = chatter_findings(nominal, zeros, certificate, t)
+    chattered = any(f.severity != "pass" for f in chatter)
+    findings = [*convergence_findings(certificate), *zero_findings(zeros, certificate.law, t, chattered=chattered)]
     for run in runs:
         findings += _trial_findings(run.label, run.history, run.assessment, certificate, t, noisy=noisy)
     if drawn:
         findings += _drawn_findings(drawn, certificate, t, noisy=noisy)
-    nominal = runs[0].history
-    chatter = chatter_findings(nominal, zeros, certificate, t)
-    findings = [_settled_by_trials(f, chatter) for f in findings] + chatter
+    findings += chatter
     findings += feedback_findings(nominal, t)
     findings += peak_findings(nominal, actuator, t, zeros)
     findings += oscillation_findings(certificate)
     worst = max((SEVERITIES.index(f.severity) for f in findings), default=0)
     return Review(verdict=VERDICTS[SEVERITIES[worst]], findings=tuple(findings))
-
-
-def _settled_by_trials(finding, chatter: list):
-    """A zeros warning the design-model trials did not bear out (no chatter) passes, saying so."""
-    from dataclasses import replace
-
-    if finding.check != "zeros" or finding.severity != "warn" or any(f.severity != "pass" for f in chatter):
-        return finding
-    return replace(finding, severity="pass", message=finding.message.replace(
-        "so its input may alternate or grow along the trial (see input_chatter).",
-        "but the learned input of these trials does not chatter (input_chatter passed); a rougher reference "
-        "would bring it out."))
 
 
 def _trial_findings(label, history, assessment, certificate, t: Thresholds, *, noisy: bool) -> list:

@@ -406,8 +406,12 @@ def _static_input_peak(history, zeros) -> float | None:
 
 # --- model -------------------------------------------------------------------------------------
 
-def zero_findings(zeros, law: str, t) -> list:
-    """zeros: the design map's zeros outside or near the unit circle, reported before any trial."""
+def zero_findings(zeros, law: str, t, *, chattered: bool | None = None) -> list:
+    """zeros: the design map's zeros outside or near the unit circle, reported before any trial.
+
+    ``chattered``: whether the design-model trials' input chattered (None: before the trials). A
+    zero an inverting law inverts warns, unless the trials showed no chatter.
+    """
     if zeros is None or not zeros.computed:
         reason = "not computed" if zeros is None else f"not computed: {zeros.reason}"
         return [_finding("zeros", "pass", None, t.near_unit_circle, "design model", f"Zeros of the design map {reason}.")]
@@ -427,10 +431,16 @@ def zero_findings(zeros, law: str, t) -> list:
         kinds.append("a zero near z = -1 (a sampling zero)")
     inverting = law in INVERTING_LAWS
     what = " and ".join(kinds) or "a zero near the unit circle"
-    consequence = ("this law inverts the design map, so its input may alternate or grow along the trial (see "
-                   "input_chatter)." if inverting else "this law does not invert the map; the slow components "
-                   "of the error near that zero learn slowly.")
-    return [_finding("zeros", "warn" if inverting else "pass", largest, t.near_unit_circle, "design model",
+    if not inverting:
+        consequence = "this law does not invert the map; the slow components of the error near that zero learn slowly."
+    elif chattered is False:
+        consequence = ("this law inverts the design map, but the learned input of these trials does not chatter "
+                       "(input_chatter passed); a rougher reference would bring it out.")
+    else:
+        consequence = ("this law inverts the design map, so its input may alternate or grow along the trial (see "
+                       "input_chatter).")
+    severity = "warn" if inverting and chattered is not False else "pass"
+    return [_finding("zeros", severity, largest, t.near_unit_circle, "design model",
                      f"The design map has {what} ({listed}): {consequence}")]
 
 
