@@ -41,7 +41,7 @@ def _read_csv_column(source, *, samples: int, files: InputFiles, path: str) -> n
     real, text = files.read_text(source.csv, path=f"{path}.csv")
     skip, index = source.skip_header, source.column
     if isinstance(source.column, str):
-        rows = csv_rows(text, skip=skip)
+        rows = csv_rows(text, skip=skip, name=real.name, path=f"{path}.csv")
         header = [name.strip() for name in rows[0][1]] if rows else []
         if source.column not in header:
             raise SpecError(f"expected one of the CSV header's columns {', '.join(header) or '(none)'}, "
