@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import ctypes
 import os
+import re
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -47,6 +49,7 @@ TRIALS = 3
 #: Agreement asked of the C and the CasADi Function with law.update, times the signals' size.
 RELATIVE = 1e-12
 COMPILER = shutil.which("cc") or shutil.which("gcc")
+DOC = Path(__file__).resolve().parents[1] / "docs" / "c_export.md"
 
 
 def _basis_context():
@@ -235,6 +238,17 @@ int main(void) {
     expected = law.update(workspace, u, e)
     np.testing.assert_allclose(np.array(printed, dtype=float).reshape(N, 2), expected, rtol=0,
                                atol=_tolerance(expected, u, e))
+
+
+def test_the_documented_c_example_compiles_against_a_generated_header(loops, c_compiler, tmp_path):
+    blocks = re.findall(r"```c\n(.*?)```", DOC.read_text(encoding="utf-8"), flags=re.DOTALL)
+    assert len(blocks) == 1
+    law, workspace, _, _ = _setup("p_type_siso", loops)
+    export = export_update_c(law, workspace, tmp_path)  # the default name, optilc_update
+    (tmp_path / "example.c").write_text(blocks[0])
+    for source in (tmp_path / "example.c", export.source):
+        subprocess.run([c_compiler, "-std=c99", "-O1", "-Wall", "-Werror", "-c", "-o", str(source.with_suffix(".o")),
+                        str(source)], check=True, capture_output=True, text=True, cwd=tmp_path)
 
 
 def test_fir_law_of_ten_thousand_samples_exports_without_a_dense_matrix(example_loop, c_compiler, tmp_path):
