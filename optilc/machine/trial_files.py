@@ -157,8 +157,8 @@ def read_trial(path, *, required: tuple[str, ...] = DEFAULT_REQUIRED, optional: 
     _check_times(t, name=name)
     signals = {base: values[:, indices] for base, indices in layout.items()}
     t = np.array(t)
-    for array in (t, *signals.values()):
-        array.setflags(write=False)
+    for column in (t, *signals.values()):
+        column.setflags(write=False)
     return TrialFile(path=Path(os.fsdecode(path)), sha256=hashlib.sha256(data).hexdigest(), t=t, signals=signals,
                      columns=columns)
 
