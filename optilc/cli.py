@@ -64,6 +64,19 @@ def _parser() -> argparse.ArgumentParser:
     validate = commands.add_parser("validate", help="check a spec without designing")
     validate.add_argument("spec", metavar="SPEC.yaml")
     commands.add_parser("schema", help="print the JSON Schema of the spec (for editors) on stdout")
+    learn = commands.add_parser("learn", help="one run-to-run step on a real machine: a measured trial in, "
+                                "the next feed-forward out (docs/machine.md)")
+    learn.add_argument("law_dir", metavar="LAW_DIR", help="the law artifact optilc design wrote (DIR/law)")
+    learn.add_argument("--trial", metavar="TRIAL.csv", required=True,
+                       help="the measured trial: columns t, y (or y1, y2, ...), u_ff (or u_ff1, ...), optionally u_fb")
+    learn.add_argument("--out", metavar="NEXT.csv", help="where to write the next input (default LAW_DIR/next_u_ff.csv)")
+    learn.add_argument("--force", action="store_true", help="replace --out even if it is not the last issued input")
+    status = commands.add_parser("status", help="the learning curve of the trials recorded in LAW_DIR")
+    status.add_argument("law_dir", metavar="LAW_DIR")
+    export = commands.add_parser("export", help="C code of the law's update step (CasADi's code generator)")
+    export.add_argument("law_dir", metavar="LAW_DIR")
+    export.add_argument("--c", metavar="OUT", required=True, dest="c_dir", help="folder for the .c and .h files")
+    export.add_argument("--name", default="optilc_update", help="C function name (default optilc_update)")
     for command in (design, validate):
         command.add_argument("--allow-dir", metavar="DIR", action="append", default=[],
                              help="a folder besides the spec's own that its CSV files may come from (repeatable)")
@@ -132,7 +145,36 @@ def _run(args) -> int:
         return _validate(args)
     if args.command == "schema":
         return _schema()
+    if args.command in _MACHINE_COMMANDS:
+        return _MACHINE_COMMANDS[args.command](args)
     return _design(args)
+
+
+def _learn(args) -> int:
+    from optilc import machine
+
+    outcome = machine.learn_step(args.law_dir, args.trial, out=args.out, force=args.force)
+    _say(f"optilc: {outcome.summary()}")
+    return EXIT_OK
+
+
+def _status(args) -> int:
+    from optilc import machine
+
+    print(machine.status_text(args.law_dir))
+    return EXIT_OK
+
+
+def _export(args) -> int:
+    from optilc import machine
+
+    exported = machine.export_law_c(args.law_dir, args.c_dir, name=args.name)
+    _say(f"optilc: wrote {exported.source} and {exported.header}: the {exported.law} update of "
+         f"{exported.samples} samples (delay {exported.delay}) as {exported.function}() (docs/c_export.md)")
+    return EXIT_OK
+
+
+_MACHINE_COMMANDS = {"learn": _learn, "status": _status, "export": _export}
 
 
 def _route_warnings(*, quiet: bool) -> None:
@@ -203,7 +245,7 @@ def _validate(args) -> int:
 
 def _design(args) -> int:
     """One path for every plant: build -> certify -> run -> assess -> studies -> report (DESIGN.md)."""
-    from optilc import analysis, design, report, spec, studies
+    from optilc import analysis, design, machine, report, spec, studies
 
     started = time.perf_counter()
     progress = (lambda message: None) if args.quiet else _timed_progress()
@@ -261,12 +303,27 @@ def _design(args) -> int:
     model = report.build(built, certificate, runs, generalisation=generalised, drawn=drawn, noise=noise,
                          delay_study=delays, identification=identified, schemes=schemes, gain_bounds=bounds,
                          trajectory_iterations=along, robot=robot, review=review, frequency=frequency)
-    written = report.write(model, out_dir, force=args.force)
-    progress(f"wrote {', '.join(str(p) for p in written)} in {time.perf_counter() - started:.2f} s")
+    law_files = machine.law_files(built, runs[0].history)
+    written = report.write(model, out_dir, force=args.force, extra=law_files)
+    progress(f"wrote {', '.join(str(p) for p in written if p.parent == out_dir)} and the law artifact "
+             f"{out_dir / 'law'}/ in {time.perf_counter() - started:.2f} s")
+    _law_progress(law_files, out_dir, progress)
     _say(_verdict_line(review))
     if args.strict and review.verdict == "reject":
         return EXIT_REJECTED
     return EXIT_OK
+
+
+def _law_progress(law_files: dict, out_dir: Path, progress) -> None:
+    """Whether ``optilc learn`` can run the law from the artifact (and why not)."""
+    import json
+
+    learn = json.loads(law_files["law/law.json"])["learn"]
+    if learn["supported"]:
+        progress(f"on the machine: optilc learn {out_dir / 'law'} --trial TRIAL.csv --out NEXT.csv "
+                 "(docs/machine.md)")
+    else:
+        progress(f"optilc learn cannot run this law: {learn['reason']}")
 
 
 def _timed_progress():

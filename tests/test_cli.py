@@ -32,7 +32,8 @@ from tests.conftest import SHIPPED
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "designs" / "example_5_1.yaml"
 TEXT = EXAMPLE.read_text(encoding="utf-8")
-REPORT_FILES = ("report.html", "summary.json")
+#: What `optilc design` writes into its output directory (law/: the law artifact of issue 12).
+REPORT_FILES = ("law", "report.html", "summary.json")
 #: What --quiet still prints: the design review's verdict, one line.
 VERDICT_LINE = r"optilc: verdict: (accept|warn|reject) \(.*\)\n"
 TIMEOUT = 120  # s, a safety net against a hung run, not a performance assertion
@@ -82,8 +83,9 @@ def write_spec(directory: Path, text: str, name: str = "spec.yaml") -> Path:
 
 
 def snapshot(directory: Path) -> dict[str, tuple[bytes, int]]:
-    """Content and mtime of every file in a directory."""
-    return {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in sorted(directory.iterdir())}
+    """Content and mtime of every file in a directory (and its folders, e.g. law/)."""
+    return {str(p.relative_to(directory)): (p.read_bytes(), p.stat().st_mtime_ns)
+            for p in sorted(directory.rglob("*")) if p.is_file()}
 
 
 def assert_clean_failure(result: subprocess.CompletedProcess, code: int, *fragments: str) -> None:
@@ -244,7 +246,7 @@ def test_force_replaces_the_report_and_keeps_other_files(tmp_path):
     assert summary["spec_name"] == "example-5-1" and summary["verification"]["trials"] == 2
     assert (out / "notes.txt").read_bytes() == before["notes.txt"][0]
     assert (out / "notes.txt").stat().st_mtime_ns == before["notes.txt"][1]
-    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", *sorted(REPORT_FILES)]  # no temporaries
+    assert sorted(p.name for p in out.iterdir()) == sorted(["notes.txt", *REPORT_FILES])  # no temporaries
 
 
 def test_out_is_an_existing_file(tmp_path):
@@ -450,15 +452,19 @@ def test_failed_summary_keeps_the_old_report(short_spec, tmp_path, monkeypatch):
     (out / "summary.json").write_text('{"old": true}')
     before = snapshot(out)
 
-    def broken(*args, **kwargs):
-        raise RuntimeError("serialiser crashed")
+    real_dumps = optilc.report.json.dumps
+
+    def broken(value, *args, **kwargs):  # only summary.json's serialisation fails (law.json is written first)
+        if isinstance(value, dict) and "verification" in value:
+            raise RuntimeError("serialiser crashed")
+        return real_dumps(value, *args, **kwargs)
 
     monkeypatch.setattr(optilc.report.json, "dumps", broken)
     with pytest.raises(RuntimeError, match="serialiser crashed") as info:
         cli.main(["design", str(short_spec), "--out", "OUT", "--force", "--quiet"])
     assert raised_in_report_write(info)
     assert snapshot(out) == before
-    assert sorted(p.name for p in out.iterdir()) == sorted(REPORT_FILES)
+    assert sorted(p.name for p in out.iterdir()) == ["report.html", "summary.json"]
 
 
 def test_failed_temporary_write_leaves_no_temporary(short_spec, tmp_path, monkeypatch):

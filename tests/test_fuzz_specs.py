@@ -192,7 +192,8 @@ def test_design_never_crashes_on_a_mutated_spec(text, tmp_path_factory):
     assert "Traceback" not in result.stderr and result.stderr.startswith("optilc: "), result.stderr[-2000:]
     written = _files(folder) - before
     if result.returncode == 0:
-        assert written == {"out", "out/report.html", "out/summary.json"}
+        assert written == {"out", "out/report.html", "out/summary.json", "out/law", "out/law/law.json",
+                           "out/law/law.npz", "out/law/u_ff.csv"}
     else:
         assert written == set(), f"a failed design wrote {written}"
     assert not (folder / CANARY).exists(), "an expression was executed"

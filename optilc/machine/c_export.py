@@ -34,7 +34,7 @@ from optilc._version import __version__
 from optilc.errors import SpecError
 from optilc.machine.c_update import Buffer, ExportUnsupported, UpdateFunction, exportable, update_function
 
-__all__ = ["CExport", "ExportUnsupported", "export_update_c", "exportable"]
+__all__ = ["CExport", "ExportUnsupported", "export_law_c", "export_update_c", "exportable"]
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,62}")
 _C_KEYWORDS = frozenset(
@@ -327,3 +327,30 @@ def _source_text(update: UpdateFunction, name: str, generated_c: str) -> str:
     banner = (f"/* {name}.c: update step of the optilc law {update.law} (optilc {__version__}, CasADi "
               f"{ca.__version__}); the interface is documented in {name}.h. */\n")
     return banner + generated_c.rstrip() + "\n" + "\n".join(wrapper)
+
+
+def export_law_c(law_dir, out_dir, *, name: str = "optilc_update") -> CExport:
+    """``optilc export LAW_DIR --c OUT/``: C code of the update of a law artifact's law.
+
+    The law and its workspace are the artifact's (:func:`optilc.machine.load_law`, then
+    ``law.init`` on the stored design loop), so the C computes the update ``optilc learn`` runs.
+
+    Raises
+    ------
+    ExportUnsupported
+        The law is not a fixed map (a QP, Newton, a robot law); the message says what to do.
+    SpecError
+        The folder holds no readable artifact.
+    """
+    from optilc.machine.artifact import load_law
+
+    artifact = load_law(law_dir)
+    kind = artifact.meta.get("kind")
+    if artifact.learn_refusal is not None:
+        raise ExportUnsupported(f"the {kind} law cannot be exported: {artifact.learn_refusal}", law=kind)
+    reason = exportable(artifact.law)
+    if reason is not None:
+        raise ExportUnsupported(reason, law=kind)
+    problem = artifact.problem()
+    return export_update_c(artifact.law, artifact.law.init(problem), out_dir, name=name,
+                           channels=(problem.nu, problem.ny))

@@ -18,7 +18,8 @@ from optilc.report.model import ReportModel, build
 __all__ = ["OUTPUT_FILES", "OutputExists", "OutputNotWritable", "ReportModel", "build", "check_output", "write"]
 
 #: Files a design writes into its output directory.
-OUTPUT_FILES = ("report.html", "summary.json")
+#: What a design writes into its output directory (``law/``: the law artifact, :mod:`optilc.machine`).
+OUTPUT_FILES = ("report.html", "summary.json", "law")
 
 
 class OutputExists(SpecError):
@@ -56,8 +57,12 @@ def check_output(out_dir: str | Path, *, force: bool) -> None:
         raise OutputNotWritable(f"cannot write the report into {out_dir}: {folder} is not writable", path="--out")
 
 
-def write(model: ReportModel, out_dir: str | Path, *, force: bool = False) -> list[Path]:
-    """Render and write ``report.html`` and ``summary.json`` into ``out_dir``.
+def write(model: ReportModel, out_dir: str | Path, *, force: bool = False,
+          extra: dict[str, str | bytes] | None = None) -> list[Path]:
+    """Render and write ``report.html`` and ``summary.json`` (and ``extra`` files) into ``out_dir``.
+
+    ``extra`` maps further names to their contents, written in the same atomic step, e.g. the
+    law artifact's ``law/law.json`` (:func:`optilc.machine.law_files`).
 
     Both files are rendered in memory, written into a fresh sibling directory with the other
     files of ``out_dir`` (hard-linked), and the two directories exchanged in one atomic step
@@ -77,5 +82,6 @@ def write(model: ReportModel, out_dir: str | Path, *, force: bool = False) -> li
     contents = {
         "report.html": render_html(model.context),
         "summary.json": json.dumps(model.summary, indent=2, allow_nan=False) + "\n",
+        **(extra or {}),
     }
     return replace_directory(out_dir, contents)

@@ -85,15 +85,16 @@ def _link_or_copy(source, destination) -> None:
         shutil.copy2(source, destination, follow_symlinks=False)
 
 
-def replace_directory(target: Path, contents: dict[str, str]) -> list[Path]:
-    """Put ``contents`` (file name -> text) into ``target``, keeping its other files, atomically.
+def replace_directory(target: Path, contents: dict[str, str | bytes]) -> list[Path]:
+    """Put ``contents`` (file name -> text or bytes) into ``target``, keeping its other files, atomically.
 
     Parameters
     ----------
     target : Path
         The output directory (created when missing, with its parents).
-    contents : dict of str to str
-        The files to write (UTF-8).
+    contents : dict of str to str or bytes
+        The files to write (text as UTF-8). A name may hold one folder, ``law/law.json``: that
+        folder is replaced as a whole (its old files are not carried over).
 
     Returns
     -------
@@ -105,9 +106,14 @@ def replace_directory(target: Path, contents: dict[str, str]) -> list[Path]:
     clean_litter(target)
     fresh = fresh_sibling(target)
     try:
-        for name, text in contents.items():
-            (fresh / name).write_text(text, encoding="utf-8")
-        _swap_in(fresh, target, tuple(contents))
+        for name, data in contents.items():
+            path = fresh / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            if isinstance(data, bytes):
+                path.write_bytes(data)
+            else:
+                path.write_text(data, encoding="utf-8")
+        _swap_in(fresh, target, tuple(dict.fromkeys(name.split("/")[0] for name in contents)))
     finally:
         if fresh.exists():
             shutil.rmtree(fresh, ignore_errors=True)
@@ -137,7 +143,14 @@ def _swap_in(fresh: Path, target: Path, replaced: tuple[str, ...]) -> None:
 def _replace_file_by_file(fresh: Path, target: Path, replaced: tuple[str, ...]) -> None:
     """Fallback without RENAME_EXCHANGE: each file replaced atomically, the pair not."""
     for name in replaced:
-        os.replace(fresh / name, target / name)
+        if (fresh / name).is_dir():  # a folder (law/): the old one is moved aside, then deleted
+            aside = fresh / f".{name}.old"
+            if (target / name).exists():
+                os.replace(target / name, aside)
+            os.replace(fresh / name, target / name)
+            shutil.rmtree(aside, ignore_errors=True)
+        else:
+            os.replace(fresh / name, target / name)
 
 
 def clean_litter(target: Path) -> list[Path]:

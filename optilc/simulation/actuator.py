@@ -90,6 +90,34 @@ class Actuator:
         applied = clip(limited, per_input(self.lower), per_input(self.upper))
         return applied, limited
 
+    def limit_signal(self, command: np.ndarray, dt: float) -> np.ndarray:
+        """The input this actuator makes of ``command`` alone, over a whole trial (numpy in, numpy out).
+
+        The same recursion as :meth:`apply` (a CasADi ``mapaccum`` of it, from ``a(-1) = 0``): what
+        a machine can apply of a feed-forward played without feedback. ``optilc learn`` issues its
+        next input through it, so it never asks for more than the actuator gives.
+
+        Parameters
+        ----------
+        command : (N, nu) ndarray
+        dt : float
+            Sample time, s (for the rate limit).
+
+        Returns
+        -------
+        (N, nu) ndarray
+        """
+        import casadi as ca
+
+        command = np.asarray(command, dtype=float)
+        size = command.shape[1]
+        c, previous = ca.SX.sym("c", size), ca.SX.sym("a", size)
+        applied, limited = self.apply(c, previous, dt)
+        step = ca.Function("actuator_step", [previous, c], [limited, applied])
+        trial = step.mapaccum("actuator_trial", command.shape[0])
+        _, outputs = trial(np.zeros(size), command.T)
+        return np.asarray(outputs, dtype=float).T.reshape(command.shape)
+
     @property
     def description(self) -> str:
         parts = []

@@ -27,6 +27,7 @@ regressor              columns                                              m
 :class:`Reference`     r, r', r'' or r''' by central differences            1
 :class:`UserExpression`  a safe expression of t, k and the task variables   1
 :class:`FilterRegressor`  s^i / prod(s - p) applied to r, i = 0..m          m + 1
+:class:`Columns`       given columns (a law artifact's stored Psi)          as given
 =====================  ===================================================  ==================
 
 :func:`basis_matrix` stacks the columns into Psi, :func:`basis_names` names them, and
@@ -43,6 +44,7 @@ from optilc.models.basis.filters import FilterRegressor, Reference
 from optilc.models.basis.matrix import BasisConditioning, basis_matrix, basis_names, conditioning
 from optilc.models.basis.regressors import (
     BSpline,
+    Columns,
     Constant,
     Exponential,
     Fourier,
@@ -56,6 +58,7 @@ __all__ = [
     "BSpline",
     "BasisConditioning",
     "BasisContext",
+    "Columns",
     "Constant",
     "Exponential",
     "FilterRegressor",

@@ -330,6 +330,42 @@ class UserExpression(Regressor):
         return [self.text.strip()]
 
 
+@dataclass(frozen=True, eq=False)
+class Columns(Regressor):
+    """Columns given as a table, e.g. the basis matrix Psi stored in a law artifact.
+
+    A law loaded from ``DIR/law/`` (:mod:`optilc.machine.artifact`) rebuilds its basis from the
+    stored Psi with this regressor instead of re-evaluating the spec's regressors, so the loaded
+    law fits with exactly the matrix the design used.
+
+    Parameters
+    ----------
+    values : (N, m) array_like
+        The columns, sample i in row i.
+    labels : tuple of str
+        One name per column.
+    """
+
+    values: np.ndarray
+    labels: tuple
+
+    def _validate(self) -> None:
+        values = np.array(self.values, dtype=float)
+        if values.ndim != 2 or values.shape[1] != len(self.labels) or values.shape[1] == 0:
+            raise SpecError(f"Columns: expected an (N, {len(self.labels)}) table (one column per label), got "
+                            f"shape {values.shape}")
+        values.setflags(write=False)
+        self._set("values", values)
+        self._set("labels", tuple(str(label) for label in self.labels))
+
+    def columns(self, context: BasisContext) -> np.ndarray:
+        """(N, m) the stored columns (N must be the context's number of samples)."""
+        return np.array(self.values)
+
+    def names(self) -> list[str]:
+        return list(self.labels)
+
+
 def _parse(text: str, variables: tuple[str, ...]):
     """:func:`optilc.spec.expressions.parse` with the message prefixed by 'UserExpression' (no key path)."""
     try:
