@@ -60,7 +60,8 @@ def build(spec, *, variables: dict[str, float] | None = None, reference_scale: f
     if unknown:
         raise SpecError(f"expected variables declared in task.variables ({', '.join(spec.task.variables) or 'none'}), "
                         f"got {', '.join(sorted(unknown))}", path="verify.generalisation.variables")
-    plant = plants.build(spec.plant, dt=dt, path="plant", default_domain="continuous", variables=values)
+    files = InputFiles.of(spec, allow_dirs)
+    plant = plants.build(spec.plant, dt=dt, path="plant", default_domain="continuous", variables=values, files=files)
     feedback = (None if spec.feedback is None else
                 plants.build(spec.feedback, dt=dt, path="feedback", default_domain="discrete", variables=values))
     actuator = None
@@ -80,14 +81,13 @@ def build(spec, *, variables: dict[str, float] | None = None, reference_scale: f
     actual_loop = None
     if spec.verify.actual is not None:
         actual = plants.build(spec.verify.actual, dt=dt, path="verify.actual", default_domain="continuous",
-                              variables=values)
+                              variables=values, files=files)
         if (actual.nu, actual.ny) != (plant.nu, plant.ny):
             raise SpecError(f"expected a plant with {plant.nu} input(s) and {plant.ny} output(s) like "
                             f"the design model, got {actual.nu} and {actual.ny}", path="verify.actual")
         actual_loop = loop.with_plant(actual)
     samples = spec.task.samples
     t = dt * np.arange(samples)
-    files = InputFiles.of(spec, allow_dirs)
     reference = reference_scale * signal_array(spec.task.reference, t=t, channels=plant.ny, path="task.reference",
                                                files=files)
     disturbance = spec.task.disturbance
@@ -102,7 +102,7 @@ def build(spec, *, variables: dict[str, float] | None = None, reference_scale: f
         varying_pole=spec.verify.noise.disturbance_pole)
     from optilc.design.plant_sets import build_plant_set
 
-    plant_set = build_plant_set(spec, loop, variables=values)
+    plant_set = build_plant_set(spec, loop, variables=values, files=files)
     law, synthesis = law_of(spec.learning, spec=spec, loop=loop, plant_set=plant_set, t=t, reference=reference, files=files,
                             variables=values, disturbances=disturbances)
     return Design(spec=spec, loop=loop, actual_loop=actual_loop, law=law, t=t, reference=reference,

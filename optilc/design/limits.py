@@ -29,7 +29,7 @@ from pathlib import Path
 
 from optilc.errors import SpecError
 from optilc.models.lifted import DENSE_LIMIT
-from optilc.spec.sizes import MAX_ORDER
+from optilc.spec.sizes import MAX_MARKOV, MAX_ORDER
 
 __all__ = ["DEFAULT_MINUTES", "MAX_CHANNELS", "MAX_ORDER", "MEMORY_FRACTION", "Budget", "Estimate", "Part",
            "available_memory", "check", "estimate"]
@@ -64,6 +64,15 @@ DENSE_COPIES, DENSE_SECONDS_PER_CUBE = 16, 2.0e-8
 FIR_BYTES_PER_ENTRY, FIR_SECONDS_PER_ROW_TAP = 400.0, 1.7e-5
 #: Building one more plant of a set (its loop and lifted model), seconds.
 SECONDS_PER_PLANT = 0.05
+# A markov plant's FIR model (measured here): a trial of 1000 samples took 2 ms at 200 states and
+# 40 ms at 2000 (the sparse shift register), compiling its trial step ~3.5 s at 2000 states, its
+# zeros 4.7 s at 1000 states and 48 s at 2000 (a dense generalised eigenvalue problem).
+#: States of an FIR model that cost one unit of SECONDS_PER_SAMPLE_TRIAL a sample.
+FIR_STATES_PER_UNIT = 500
+#: Seconds per cubed state of the FIR model's zeros and poles; seconds per state to compile a run's step.
+FIR_SECONDS_PER_STATE_CUBED, FIR_COMPILE_SECONDS_PER_STATE = 6.0e-9, 2.0e-3
+#: Bytes per squared state of the dense matrices of the zeros' eigenvalue problem (a few copies).
+FIR_BYTES_PER_STATE_SQUARED = 64.0
 
 
 @dataclass(frozen=True)
@@ -171,13 +180,20 @@ def _duration(seconds: float) -> str:
 # Reading the sizes off the spec
 # ---------------------------------------------------------------------------------------------
 
-def _plant_shape(model) -> tuple[int, int, int]:
-    """(states, inputs, outputs) of a plant section, read off the spec (nothing is built)."""
+def _plant_shape(model, spec=None) -> tuple[int, int, int]:
+    """(states, inputs, outputs) of a plant section, read off the spec (nothing is built).
+
+    A markov plant's CSV file (inside the spec's folder) is counted, not parsed; one the estimate
+    cannot read counts as the largest it may be (building the plant reports what is wrong with it).
+    """
     kind = model.kind
     if kind == "transfer_function":
         return max(len(model.den), len(model.num)) - 1, 1, 1
     if kind == "state_space":
         return len(model.A), len(model.B[0]), len(model.C)
+    if kind == "markov":
+        count = _markov_rows(spec, model.markov) if isinstance(model.markov, str) else len(model.markov)
+        return max(min(count - 1, MAX_MARKOV // model.inputs), 1) * model.inputs, model.inputs, model.outputs
     if kind == "ode":
         return len(model.states), len(model.inputs), len(model.outputs)
     if kind == "planar_manipulator":
@@ -186,9 +202,23 @@ def _plant_shape(model) -> tuple[int, int, int]:
     return 0, 1, 1  # pd feedback: no states
 
 
+def _markov_rows(spec, name: str) -> int:
+    """Rows of numbers (at most) in a markov plant's CSV file; MAX_MARKOV when the file cannot be read here."""
+    from optilc.design.input_files import InputFiles
+
+    if spec is None:
+        return MAX_MARKOV
+    try:
+        _, text = InputFiles.of(spec).read_text(name, path="plant.markov")
+    except SpecError:
+        return MAX_MARKOV
+    lines = sum(1 for line in text.splitlines() if line.split("#", 1)[0].strip())
+    return min(lines, MAX_MARKOV)
+
+
 def _order_path(model, path: str) -> str:
     return {"transfer_function": f"{path}.den", "state_space": f"{path}.A", "ode": f"{path}.states",
-            "planar_manipulator": f"{path}.masses"}.get(model.kind, path)
+            "planar_manipulator": f"{path}.masses", "markov": f"{path}.markov"}.get(model.kind, path)
 
 
 def _samples(spec) -> tuple[int, str, str]:
@@ -215,14 +245,15 @@ def _check_fixed(spec) -> None:
     for path, model in sections:
         if model is None:
             continue
-        states, inputs, outputs = _plant_shape(model)
-        if states > MAX_ORDER:
-            raise SpecError(f"expected a model of at most {MAX_ORDER} states (the compiled loop step grows with "
-                            f"the square of the order), got {states}; give a reduced model (e.g. balanced "
-                            "truncation, control.balred)", path=_order_path(model, path))
+        states, inputs, outputs = _plant_shape(model, spec)
         if max(inputs, outputs) > MAX_CHANNELS:
             raise SpecError(f"expected at most {MAX_CHANNELS} inputs and outputs, got {inputs} input(s) and "
                             f"{outputs} output(s)", path=path)
+        # An FIR model's states are bounded by MAX_MARKOV where it is read (its step is built sparse).
+        if states > MAX_ORDER and model.kind != "markov":
+            raise SpecError(f"expected a model of at most {MAX_ORDER} states (the compiled loop step grows with "
+                            f"the square of the order), got {states}; give a reduced model (e.g. balanced "
+                            "truncation, control.balred)", path=_order_path(model, path))
 
 
 def _laws(spec) -> list[tuple[str, object]]:
@@ -239,7 +270,8 @@ def estimate(spec) -> Estimate:
     """
     _check_fixed(spec)
     samples, samples_path, samples_words = _samples(spec)
-    order, nu, ny = _plant_shape(spec.plant)
+    order, nu, ny = _plant_shape(spec.plant, spec)
+    fir = spec.plant.kind == "markov"
     if spec.feedback is not None:
         order += _plant_shape(spec.feedback)[0]
     channels = nu + ny
@@ -247,7 +279,8 @@ def estimate(spec) -> Estimate:
     robot = spec.plant.kind == "planar_manipulator"
     substeps = spec.task.substeps if robot else getattr(spec.plant, "substeps", 0)
     per_trial_sample = (SECONDS_PER_SUBSTEP * max(substeps, 1) * max(order / 6, 1.0) if robot or spec.plant.kind == "ode"
-                        else SECONDS_PER_SAMPLE_TRIAL * max(channels / 2, 1.0) * max(1.0, order / 20))
+                        else SECONDS_PER_SAMPLE_TRIAL * max(channels / 2, 1.0)
+                        * max(1.0, order / (FIR_STATES_PER_UNIT if fir else 20)))
     history_bytes = samples * trials * channels * BYTES_PER_SAMPLE_TRIAL_CHANNEL
     history_seconds = samples * trials * per_trial_sample
     uncertainty = spec.uncertainty
@@ -262,6 +295,8 @@ def estimate(spec) -> Estimate:
         parts.append(Part(samples_path, f"the step-halving check ({substeps} and {2 * substeps} RK4 sub-steps)",
                           3 * samples * channels * BYTES_PER_SAMPLE_TRIAL_CHANNEL, 3 * samples * per_trial_sample,
                           shrink))
+    if fir:
+        parts.append(_fir_part(spec.plant, order, runs))
     window = samples * max(nu, ny)
     covered = 1 + _covered_plants(uncertainty)
     dense = window <= DENSE_LIMIT
@@ -277,6 +312,14 @@ def estimate(spec) -> Estimate:
     parts.extend(_study_parts(spec, samples=samples, window=window, ny=ny, trials=trials,
                               history=(history_bytes, history_seconds), dense=(dense_bytes, dense_seconds)))
     return Estimate(tuple(part for part in parts if part.memory > 0 or part.seconds > 0))
+
+
+def _fir_part(model, states: int, runs: int) -> Part:
+    """The FIR model of a markov plant: its zeros and poles (O(states^3)) and its compiled trial steps."""
+    what = f"the FIR model of {states} states (its zeros, poles and compiled trial steps)"
+    return Part("plant.markov", what, FIR_BYTES_PER_STATE_SQUARED * float(states) ** 2,
+                FIR_SECONDS_PER_STATE_CUBED * float(states) ** 3 + runs * FIR_COMPILE_SECONDS_PER_STATE * states,
+                "fewer Markov parameters")
 
 
 def _covered_plants(uncertainty) -> int:

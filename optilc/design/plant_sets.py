@@ -61,16 +61,24 @@ class PlantSet:
     sigma_m: float | None = None
 
 
-def build_plant_set(spec, loop, *, variables: dict[str, float]) -> PlantSet | None:
-    """The plant set of ``spec.uncertainty`` around the design ``loop`` (None without one)."""
+def build_plant_set(spec, loop, *, variables: dict[str, float], files=None) -> PlantSet | None:
+    """The plant set of ``spec.uncertainty`` around the design ``loop`` (None without one).
+
+    ``files`` (an :class:`~optilc.design.input_files.InputFiles`) is where a plant's CSV file
+    comes from (default: the spec's folder).
+    """
     uncertainty = spec.uncertainty
     if uncertainty is None:
         return None
+    if files is None:
+        from optilc.design.input_files import InputFiles
+
+        files = InputFiles.of(spec)
     rng = np.random.default_rng(uncertainty.seed)
     if uncertainty.kind == "vertices":
-        return _vertices(spec, loop, uncertainty, rng, variables)
+        return _vertices(spec, loop, uncertainty, rng, variables, files)
     if uncertainty.kind == "interval":
-        return _interval(spec, loop, uncertainty, rng, variables)
+        return _interval(spec, loop, uncertainty, rng, variables, files)
     return _multiplicative(loop, uncertainty, rng)
 
 
@@ -80,7 +88,7 @@ def _check_channels(plant, loop, path: str) -> None:
                         f"model, got {plant.nu} and {plant.ny}", path=path)
 
 
-def _vertices(spec, loop, uncertainty, rng, variables) -> PlantSet:
+def _vertices(spec, loop, uncertainty, rng, variables, files) -> PlantSet:
     import control
 
     from optilc.models.linear import LinearPlant
@@ -92,7 +100,7 @@ def _vertices(spec, loop, uncertainty, rng, variables) -> PlantSet:
             raise SpecError(f"expected the plant's sample time {spec.dt:g} s or none, got {model.dt:g}",
                             path=f"{path}.dt")
         plant = plant_builders.build(model, dt=spec.dt, path=path, default_domain="continuous",
-                                     variables=variables)
+                                     variables=variables, files=files)
         _check_channels(plant, loop, path)
         vertices.append(plant)
     drawn = []
@@ -113,7 +121,7 @@ def _vertices(spec, loop, uncertainty, rng, variables) -> PlantSet:
                     covered=tuple(loop.with_plant(v) for v in vertices), drawn=tuple(drawn), proof=open_loop)
 
 
-def _interval(spec, loop, uncertainty, rng, variables) -> PlantSet:
+def _interval(spec, loop, uncertainty, rng, variables, files) -> PlantSet:
     names = list(uncertainty.parameters)
     unknown = [name for name in names if name not in spec.task.variables]
     if unknown:
@@ -124,7 +132,7 @@ def _interval(spec, loop, uncertainty, rng, variables) -> PlantSet:
 
     def loop_at(values: dict) -> object:
         plant = plant_builders.build(spec.plant, dt=spec.dt, path="plant", default_domain="continuous",
-                                     variables={**variables, **values})
+                                     variables={**variables, **values}, files=files)
         return loop.with_plant(plant)
 
     covered = tuple(loop_at(dict(zip(names, point))) for point in itertools.product(*grids))

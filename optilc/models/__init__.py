@@ -29,6 +29,7 @@ from optilc.models.linear import (
     LinearPlant,
     coefficients,
     discretise,
+    from_markov,
     from_roots,
     from_state_space,
     from_transfer_function,
@@ -40,7 +41,7 @@ from optilc.models.prefilter import DiscretePrefilter, LeadLagPrefilter, closed_
 from optilc.models.trajectories import JointTrajectory, minimum_jerk
 
 #: A spec's plant kind -> its class (``from_spec``); the arm is built with its motion (optilc.design.robot).
-PLANT_KINDS = {"transfer_function": LinearPlant, "state_space": LinearPlant, "ode": OdePlant,
+PLANT_KINDS = {"transfer_function": LinearPlant, "state_space": LinearPlant, "markov": LinearPlant, "ode": OdePlant,
                "planar_manipulator": PlanarManipulator}
 
 __all__ = [
@@ -49,6 +50,6 @@ __all__ = [
     "LeadLagPrefilter", "LiftedSystem", "LinearPlant", "OdePlant", "PlanarManipulator", "Polynomial",
     "PowerExponential", "Reference", "Regressor", "StribeckFriction", "THETA_PER_JOINT", "UserExpression",
     "basis_matrix", "basis_names", "closed_loop_dc_gain", "complementary_sensitivity", "conditioning",
-    "discretise", "from_roots", "from_state_space", "from_transfer_function", "is_long", "lift",
+    "discretise", "from_markov", "from_roots", "from_state_space", "from_transfer_function", "is_long", "lift",
     "markov_parameters", "minimum_jerk", "toeplitz_blocks"
 ]

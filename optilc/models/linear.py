@@ -14,8 +14,10 @@ import numpy as np
 
 from optilc.errors import DimensionError, SpecError
 from optilc.spec.expressions import from_roots
+from optilc.spec.sizes import MAX_MARKOV
 
-__all__ = ["LinearPlant", "coefficients", "discretise", "from_roots", "from_state_space", "from_transfer_function"]
+__all__ = ["LinearPlant", "coefficients", "discretise", "from_markov", "from_roots", "from_state_space",
+           "from_transfer_function"]
 
 #: Discretisation methods accepted by control.sample_system.
 DISCRETISATION_METHODS = ("zoh", "foh", "tustin", "bilinear", "backward_diff", "euler", "impulse")
@@ -39,6 +41,8 @@ class LinearPlant:
     name: str = "plant"
     description: str = ""
     continuous: object = field(default=None, repr=False)
+    #: Build the CasADi step from sparse matrices (a long FIR shift register: O(states) to build, not O(states^2)).
+    sparse: bool = field(default=False, repr=False)
 
     def __post_init__(self):
         if not self.system.isdtime(strict=True) or self.system.dt is True:
@@ -52,7 +56,16 @@ class LinearPlant:
     @classmethod
     def from_spec(cls, model, *, dt: float, continuous: bool, name: str, path: str,
                   variables: dict[str, float]) -> LinearPlant:
-        """From a ``transfer_function`` or ``state_space`` section (text coefficients: task variables)."""
+        """From a ``transfer_function``, ``state_space`` or inline ``markov`` section (text coefficients: task variables)."""
+        if model.kind == "markov":
+            if model.outputs * model.inputs != 1 and not isinstance(model.markov, str):
+                raise SpecError(f"an inline list is a SISO model's h_0, h_1, ...; the section says outputs: "
+                                f"{model.outputs}, inputs: {model.inputs}: give a MIMO model's parameters in a CSV "
+                                "file (docs/spec.md, kind: markov)", path=f"{path}.markov")
+            if isinstance(model.markov, str):
+                raise SpecError(f"the Markov parameters are in the file {model.markov!r}: build the plant with "
+                                "optilc.design.plants.build, which reads it", path=f"{path}.markov")
+            return from_markov(np.asarray(model.markov, dtype=float).reshape(-1, 1, 1), dt=dt, name=name, path=path)
         if model.kind == "transfer_function":
             num = coefficients(model.num, variables, path=f"{path}.num")
             den = coefficients(model.den, variables, path=f"{path}.den")
@@ -98,7 +111,8 @@ class LinearPlant:
 
         a, b, _, _ = self.matrices
         x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.nu)
-        return ca.Function(f"{self.name}_transition", [x, u], [ca.mtimes(ca.DM(a), x) + ca.mtimes(ca.DM(b), u)],
+        matrix = self._casadi_matrix
+        return ca.Function(f"{self.name}_transition", [x, u], [ca.mtimes(matrix(a), x) + ca.mtimes(matrix(b), u)],
                            ["x", "u"], ["x_next"])
 
     @cached_property
@@ -108,8 +122,19 @@ class LinearPlant:
 
         _, _, c, d = self.matrices
         x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.nu)
-        return ca.Function(f"{self.name}_output", [x, u], [ca.mtimes(ca.DM(c), x) + ca.mtimes(ca.DM(d), u)],
+        matrix = self._casadi_matrix
+        return ca.Function(f"{self.name}_output", [x, u], [ca.mtimes(matrix(c), x) + ca.mtimes(matrix(d), u)],
                            ["x", "u"], ["y"])
+
+    def _casadi_matrix(self, values: np.ndarray):
+        """A CasADi DM of ``values``: dense, or only its non-zeros when :attr:`sparse` (same expressions either way)."""
+        import casadi as ca
+
+        if not self.sparse:
+            return ca.DM(values)
+        from scipy.sparse import csc_matrix
+
+        return ca.DM(csc_matrix(values))
 
 
 def discretise(system, dt: float, *, method: str = "zoh", path: str = "plant"):
@@ -181,6 +206,73 @@ def from_state_space(A, B, C, D, *, dt: float, continuous: bool, method: str = "
                            continuous=sys)
     return LinearPlant(control.ss(A, B, C, D, dt), name=name,
                        description=f"discrete state space ({nx} states), dt = {dt:g} s")
+
+
+def from_markov(markov, *, dt: float, name: str = "plant", path: str | None = None,
+                source: str | None = None) -> LinearPlant:
+    """A discrete FIR :class:`LinearPlant` whose Markov parameters are ``markov``: a shift register of the input.
+
+    For ``h_0 .. h_{K-1}`` (each ny x nu) the state holds the last ``K - 1`` inputs,
+
+        x(k) = [u(k-1); u(k-2); ...; u(k-K+1)],    x(k+1) = S x(k) + [I; 0; ...; 0] u(k),
+        y(k) = [h_1 h_2 ... h_{K-1}] x(k) + h_0 u(k),
+
+    ``(K-1) nu`` states, all poles at z = 0, and ``D = h_0`` (feedthrough only when ``h_0 != 0``),
+    so its Markov parameters are exactly the given ones and zero beyond: the lifted ``H`` of the
+    plant is the block Toeplitz matrix of ``markov``. Trailing all-zero blocks are dropped from
+    the realisation (not from the description); a single block ``h_0`` gets one zero lag so the
+    model has a state.
+
+    Parameters
+    ----------
+    markov : (K,) or (K, ny, nu) array_like
+        Markov parameters ``h_0, h_1, ...``; finite, not all zero.
+    dt : float
+        Sample time, s.
+    source : str, optional
+        Where the parameters came from (a file name), for the description.
+
+    Returns
+    -------
+    LinearPlant
+        Its ``description`` says "FIR model of K Markov parameters"; CasADi steps built sparse.
+
+    Raises
+    ------
+    DimensionError
+        ``markov`` not (K,) or (K, ny, nu).
+    SpecError
+        At ``path``, non-finite or all-zero parameters.
+    """
+    import control
+
+    where = path or name
+    blocks = np.asarray(markov, dtype=float)
+    blocks = blocks.reshape(-1, 1, 1) if blocks.ndim == 1 else blocks
+    if blocks.ndim != 3 or 0 in blocks.shape:
+        raise DimensionError(f"{where}.markov: expected Markov parameters of shape (K,) or (K, ny, nu), got "
+                             f"{np.shape(markov)}")
+    if not np.all(np.isfinite(blocks)):
+        raise SpecError("expected finite Markov parameters, got NaN or inf", path=f"{where}.markov")
+    nonzero = np.flatnonzero(np.any(blocks.reshape(blocks.shape[0], -1) != 0, axis=1))
+    if nonzero.size == 0:
+        raise SpecError("expected at least one non-zero Markov parameter, got only zeros", path=f"{where}.markov")
+    count, ny, nu = blocks.shape
+    if (count - 1) * nu > MAX_MARKOV:
+        raise SpecError(f"expected an FIR model of at most {MAX_MARKOV} states ((K - 1) x inputs), got {count} "
+                        f"Markov parameters of {nu} input(s), {(count - 1) * nu} states (docs/spec.md, 'Size limits')",
+                        path=f"{where}.markov")
+    kept = np.concatenate([blocks[: max(int(nonzero[-1]) + 1, 2)], np.zeros((max(0, 2 - count), ny, nu))])
+    lags = kept.shape[0] - 1
+    a = np.eye(lags * nu, k=-nu)
+    b = np.zeros((lags * nu, nu))
+    b[:nu] = np.eye(nu)
+    c = kept[1:].transpose(1, 0, 2).reshape(ny, lags * nu)  # [h_1 h_2 ... h_{K-1}]
+    d = kept[0]
+    words = f"FIR model of {count} Markov parameters" + (f" ({source})" if source else "")
+    channels = "" if (ny, nu) == (1, 1) else f", {ny} x {nu}"
+    return LinearPlant(control.ss(a, b, c, d, dt), name=name, description=f"{words}{channels}, dt = {dt:g} s",
+                       sparse=True)
 
 
 def _factor_text(coefficients: np.ndarray, var: str) -> str:

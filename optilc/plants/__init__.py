@@ -9,10 +9,17 @@ DeprecationWarning, until optilc 0.3.
 
 from optilc.design.plants import build
 from optilc.models import PLANT_KINDS, LinearPlant, ManipulatorPlant, OdePlant, PlanarManipulator, StribeckFriction
-from optilc.models.linear import coefficients, discretise, from_roots, from_state_space, from_transfer_function
+from optilc.models.linear import (
+    coefficients,
+    discretise,
+    from_markov,
+    from_roots,
+    from_state_space,
+    from_transfer_function,
+)
 
 __all__ = ["LinearPlant", "ManipulatorPlant", "OdePlant", "PlanarManipulator", "StribeckFriction", "build",
-           "coefficients", "discretise", "from_roots", "from_state_space", "from_transfer_function"]
+           "coefficients", "discretise", "from_markov", "from_roots", "from_state_space", "from_transfer_function"]
 
 for _kind in PLANT_KINDS.values():
     if _kind.__name__ not in __all__:

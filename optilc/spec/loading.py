@@ -39,7 +39,7 @@ __all__ = ["load", "loads"]
 
 #: Custom error kinds whose message already shows the offending value.
 _SELF_CONTAINED = {"expression", "variables", "intervals", "lifted", "target", "prefilter_gain", "expressions", "names",
-                   "order"}
+                   "order", "markov"}
 
 
 # ---------------------------------------------------------------------------------------------

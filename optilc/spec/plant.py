@@ -1,6 +1,6 @@
 """Spec sections of the loop: plants, feedback controllers, actuator and set-point pre-filter.
 
-LTI plants (transfer function, state space), non-linear plants from text expressions (``ode``),
+LTI plants (transfer function, state space, Markov parameters), non-linear plants from text expressions (``ode``),
 the planar manipulator with Stribeck friction, the robot PD feedback, the actuator limits and
 the pre-filter Q(s) of the pre-filter structure.
 """
@@ -9,15 +9,16 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BeforeValidator, Field
+from pydantic import BeforeValidator, Field, WithJsonSchema
 from pydantic_core import PydanticCustomError
 
 from optilc.spec.fields import BoundValue, Gain, Matrix, PerJoint, Polynomial, Signals, SpecModel, _integer, _number
+from optilc.spec.sizes import MAX_MARKOV
 from optilc.spec.task import Variables
 
 __all__ = [
-    "ActuatorSpec", "ManipulatorModel", "OdeModel", "PdFeedbackSpec", "PrefilterSpec", "StateSpaceModel",
-    "StribeckSpec", "TransferFunctionModel",
+    "ActuatorSpec", "ManipulatorModel", "MarkovModel", "OdeModel", "PdFeedbackSpec", "PrefilterSpec",
+    "StateSpaceModel", "StribeckSpec", "TransferFunctionModel",
 ]
 
 
@@ -51,6 +52,59 @@ class StateSpaceModel(SpecModel):
     dt: Annotated[float, Field(gt=0), BeforeValidator(_number)] | None = None
     domain: Domain | None = None
     method: Method = "zoh"
+
+
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _markov(value: Any) -> tuple[float, ...] | str:
+    """Markov parameters h_0, h_1, ... inline (a SISO list of numbers), or the name of a CSV file."""
+    if isinstance(value, str):
+        if not value.strip():
+            raise PydanticCustomError("markov", "expected a list of Markov parameters or a CSV file name, got ''")
+        return value
+    if not isinstance(value, (list, tuple)):
+        raise PydanticCustomError("markov", "expected a list of Markov parameters h_0, h_1, ... (numbers, h_0 first) "
+                                  "or the name of a CSV file, got {value}", {"value": _shown(value)})
+    if not value:
+        raise PydanticCustomError("markov", "expected at least one Markov parameter, got an empty list")
+    if len(value) > MAX_MARKOV:
+        raise PydanticCustomError("markov", "expected at most {limit} Markov parameters (docs/spec.md, 'Size "
+                                  "limits'), got {count}; keep the lags where the impulse response has not died "
+                                  "out", {"limit": MAX_MARKOV, "count": len(value)})
+    parameters = []
+    for index, item in enumerate(value):
+        try:
+            parameters.append(_number(item))
+        except PydanticCustomError:
+            raise PydanticCustomError("markov", "expected a finite number for h_{index} (entry {index}), got {value}",
+                                      {"index": index, "value": _shown(item)}) from None
+    if not any(parameters):
+        raise PydanticCustomError("markov", "expected at least one non-zero Markov parameter, got {count} zeros "
+                                  "(no input reaches the output)", {"count": len(parameters)})
+    return tuple(parameters)
+
+
+#: Markov parameters inline or a CSV file (docs/spec.md, kind: markov).
+MarkovParameters = Annotated[Union[tuple[float, ...], str], BeforeValidator(_markov), WithJsonSchema({
+    "description": "Markov parameters h_0, h_1, ... (numbers, h_0 first; SISO), or a CSV file relative to the "
+                   "spec with one row per lag",
+    "anyOf": [{"type": "array", "items": {"type": "number"}, "minItems": 1, "maxItems": MAX_MARKOV},
+              {"type": "string", "minLength": 1}]})]
+Channels = Annotated[int, Field(ge=1), BeforeValidator(_integer)]
+
+
+class MarkovModel(SpecModel):
+    """Discrete impulse response h_0 .. h_{K-1} (Markov parameters), realised as an FIR state space."""
+
+    kind: Literal["markov"]
+    markov: MarkovParameters
+    dt: Annotated[float, Field(gt=0), BeforeValidator(_number)] | None = None
+    #: Channels of a MIMO model read from a CSV file (outputs x inputs columns, row-major).
+    outputs: Channels = 1
+    inputs: Channels = 1
 
 
 LtiModel = Annotated[Union[TransferFunctionModel, StateSpaceModel], Field(discriminator="kind")]
@@ -124,7 +178,7 @@ class ManipulatorModel(SpecModel):
 
 
 #: A plant: LTI or non-linear (controllers and plant-set vertices stay LTI).
-PlantModel = Annotated[Union[TransferFunctionModel, StateSpaceModel, OdeModel, ManipulatorModel],
+PlantModel = Annotated[Union[TransferFunctionModel, StateSpaceModel, MarkovModel, OdeModel, ManipulatorModel],
                        Field(discriminator="kind")]
 
 
