@@ -73,6 +73,10 @@ def _parser() -> argparse.ArgumentParser:
     learn.add_argument("--force", action="store_true", help="replace --out even if it is not the last issued input")
     status = commands.add_parser("status", help="the learning curve of the trials recorded in LAW_DIR")
     status.add_argument("law_dir", metavar="LAW_DIR")
+    measured = commands.add_parser("report", help="report.html + summary.json of the trials recorded in LAW_DIR")
+    measured.add_argument("law_dir", metavar="LAW_DIR")
+    measured.add_argument("--out", metavar="DIR", help="output directory (default LAW_DIR/report/)")
+    measured.add_argument("--force", action="store_true", help="replace an existing report in DIR")
     export = commands.add_parser("export", help="C code of the law's update step (CasADi's code generator)")
     export.add_argument("law_dir", metavar="LAW_DIR")
     export.add_argument("--c", metavar="OUT", required=True, dest="c_dir", help="folder for the .c and .h files")
@@ -174,7 +178,15 @@ def _export(args) -> int:
     return EXIT_OK
 
 
-_MACHINE_COMMANDS = {"learn": _learn, "status": _status, "export": _export}
+def _measured_report(args) -> int:
+    from optilc import machine
+
+    written = machine.write_measured_report(args.law_dir, out=args.out, force=args.force)
+    _say(f"optilc: wrote {', '.join(str(p) for p in written)} (the trials measured on the machine)")
+    return EXIT_OK
+
+
+_MACHINE_COMMANDS = {"learn": _learn, "status": _status, "export": _export, "report": _measured_report}
 
 
 def _route_warnings(*, quiet: bool) -> None:

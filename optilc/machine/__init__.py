@@ -11,12 +11,13 @@ from optilc.machine.artifact import LawArtifact, law_files, load_law
 from optilc.machine.learner import Learner, LearnStep, Measured
 
 __all__ = ["CExport", "ExportUnsupported", "LawArtifact", "LearnOutcome", "LearnStep", "Learner", "Measured",
-           "export_law_c", "export_update_c", "law_files", "learn_step", "load_law", "status_text"]
+           "export_law_c", "export_update_c", "law_files", "learn_step", "load_law", "status_text",
+           "write_measured_report"]
 
 _LAZY = {"CExport": "optilc.machine.c_export", "ExportUnsupported": "optilc.machine.c_export",
          "export_law_c": "optilc.machine.c_export", "export_update_c": "optilc.machine.c_export",
-         "LearnOutcome": "optilc.machine.learn_step", "learn_step": "optilc.machine.learn_step",
-         "status_text": "optilc.machine.status"}
+         "LearnOutcome": "optilc.machine.run_to_run", "learn_step": "optilc.machine.run_to_run",
+         "status_text": "optilc.machine.status", "write_measured_report": "optilc.machine.measured_report"}
 
 
 def __getattr__(name: str):

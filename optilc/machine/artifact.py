@@ -131,7 +131,7 @@ def law_files(design, history) -> dict[str, str | bytes]:
     output_columns = column_names("y", loop.ny)
     meta = {
         "format": FORMAT, "format_version": FORMAT_VERSION, "optilc_version": __version__,
-        "spec_name": spec.name, "spec_sha256": spec.sha256,
+        "spec_name": spec.name, "spec_sha256": spec.sha256, "spec_path": spec.source_path,
         "kind": law.name, "parameters": _plain(law.parameters()),
         "learn": {"supported": reason is None, "reason": reason},
         "samples": samples, "delay": delay, "window": samples - delay, "dt": float(loop.dt),
