@@ -35,6 +35,7 @@ from optilc.laws import (
     QFilter,
     ZeroPhaseLowPass,
 )
+from optilc.machine import LawArtifact, Learner, Measured, load_law
 from optilc.models import LinearPlant, OdePlant, PlanarManipulator
 from optilc.models.lifted import LiftedSystem, lift, markov_parameters
 from optilc.models.prefilter import DiscretePrefilter, LeadLagPrefilter
@@ -50,10 +51,10 @@ _deprecated.install()
 __all__ = [
     "Actuator", "Assessment", "Certificate", "Convergence", "DimensionError", "DiscretePrefilter", "Disturbances", "EtaRange",
     "GainBounds", "History", "InfeasibleDesign", "LeadLagPrefilter", "LearningLaw", "LearningProblem", "LiftedMatrix", "LiftedSystem",
-    "LinearLearning", "LinearPlant", "NewtonCertificate", "NewtonIlc", "NoiseCovariance", "NormOptimal", "NumericalFailure", "OdePlant", "OptilcError", "PType", "PlanarManipulator", "PreviousFeedback", "QFilter",
+    "LawArtifact", "Learner", "LinearLearning", "LinearPlant", "Measured", "NewtonCertificate", "NewtonIlc", "NoiseCovariance", "NormOptimal", "NumericalFailure", "OdePlant", "OptilcError", "PType", "PlanarManipulator", "PreviousFeedback", "QFilter",
     "SolverFailure", "SpecError", "TrialMap", "TrialRecord", "TwoDofLoop", "ZeroPhaseLowPass", "__version__",
     "assess", "certify", "condition_number", "convergence", "deadbeat_gain", "eta_range", "gain_bounds",
-    "fixed_point", "lift", "markov_parameters", "newton_certificate", "noise_covariance", "run",
+    "fixed_point", "lift", "load_law", "markov_parameters", "newton_certificate", "noise_covariance", "run",
 ]
 
 

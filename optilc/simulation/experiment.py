@@ -104,8 +104,19 @@ def _check_finite(record, trial: int, actual: bool) -> None:
 _NAMES = {"y": "output y", "e": "error e", "u_fb": "feedback input u_fb"}
 
 
+def _user_trial(plant, u: np.ndarray, reference: np.ndarray, loop: TwoDofLoop, trial: int) -> TrialRecord:
+    """One trial on a user's callable: ``y`` (and ``u_fb``) checked, ``e = r - y``."""
+    result = plant(np.array(u, copy=True))
+    y, u_fb = result if isinstance(result, tuple) else (result, None)
+    y = _as_signal(y, reference.shape[0], loop.ny, f"trial {trial}: the plant callable's y")
+    u_fb = np.zeros((reference.shape[0], loop.nu)) if u_fb is None else _as_signal(
+        u_fb, reference.shape[0], loop.nu, f"trial {trial}: the plant callable's u_fb")
+    error = reference - y
+    return TrialRecord(y=y, e=error, e_measured=error, u_ff=np.array(u, copy=True), u_fb=u_fb)
+
+
 def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
-        actual: TwoDofLoop | None = None, disturbances: Disturbances | None = None,
+        actual=None, disturbances: Disturbances | None = None,
         u0: np.ndarray | None = None, progress: bool = False, reference_rate: np.ndarray | None = None,
         reference_acceleration: np.ndarray | None = None) -> History:
     """Run ``trials`` learning trials after trial 0 and return their History.
@@ -120,8 +131,12 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
         Desired output, sample i at time ``i * loop.dt``.
     trials : int
         Number of learning updates (the History has trials + 1 trials).
-    actual : TwoDofLoop, optional
-        Loop the trials run on (default the design loop).
+    actual : TwoDofLoop or callable, optional
+        What the trials run on (default the design loop): another loop, or a user's own plant as
+        a callable ``actual(u_ff) -> y`` for a whole trial, ``u_ff`` (N, channels) in, the
+        measured ``y`` (N, ny) out (or a tuple ``(y, u_fb)`` when the callable knows its feedback
+        input) — a simulator or a hardware driver in Python. The callable runs its own loop and
+        disturbances; ``disturbances`` then only sets the seed of nothing, and ``e = r - y``.
     disturbances : Disturbances, optional
         Repetitive disturbances and seeded measurement noise.
     u0 : (N, nu) ndarray, optional
@@ -146,7 +161,8 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
     reference = _as_signal(reference, None, loop.ny, "reference")
     samples = reference.shape[0]
     disturbances = disturbances or Disturbances()
-    plant_loop = actual or loop
+    user_plant = callable(actual) and not isinstance(actual, TwoDofLoop)
+    plant_loop = loop if user_plant or actual is None else actual
     if (plant_loop.nu, plant_loop.ny, plant_loop.learned_channels) != (loop.nu, loop.ny, loop.learned_channels) \
             or abs(plant_loop.dt - loop.dt) > 1e-12 * loop.dt:
         raise DimensionError("the actual loop must have the design loop's channels, structure and sample time")
@@ -154,6 +170,9 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
                               reference_rate=reference_rate, reference_acceleration=reference_acceleration)
     workspace = law.init(problem)
     in_trial = law.in_trial(problem) if hasattr(law, "in_trial") else None
+    if user_plant and in_trial is not None:
+        raise SpecError(f"the {law.name} law has in-trial dynamics (a term inside the loop's sample loop): it cannot "
+                        "run on a plant given as a callable of whole trials")
     channels = loop.learned_channels
     u = np.zeros((samples, channels)) if u0 is None else _as_signal(u0, samples, channels, "u0").copy()
     rng = np.random.default_rng(disturbances.seed)
@@ -161,10 +180,13 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
     for k in range(trials + 1):
         params.append(law.state(workspace) if hasattr(law, "state") else None)
         noise, output, inputs = disturbances.trial_signals(rng, samples, loop.ny, loop.nu)
-        record = plant_loop.simulate(
-            u, reference, output_disturbance=output, input_disturbance=inputs, noise=noise,
-            reference_rate=reference_rate, reference_acceleration=reference_acceleration, in_trial=in_trial,
-            in_trial_state=None if in_trial is None else law.in_trial_state(workspace))
+        if user_plant:
+            record = _user_trial(actual, u, reference, loop, k)
+        else:
+            record = plant_loop.simulate(
+                u, reference, output_disturbance=output, input_disturbance=inputs, noise=noise,
+                reference_rate=reference_rate, reference_acceleration=reference_acceleration, in_trial=in_trial,
+                in_trial_state=None if in_trial is None else law.in_trial_state(workspace))
         _check_finite(record, k, actual is not None)
         records.append(record)
         if progress:
