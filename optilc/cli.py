@@ -1,4 +1,4 @@
-"""Command line: ``optilc design SPEC.yaml`` and ``optilc validate SPEC.yaml``.
+"""Command line: ``optilc design | validate | schema`` and, on a machine, ``learn | status | report | export``.
 
 Exit codes (DESIGN.md): 0 success; 2 a bad spec or a refused output directory (one paragraph,
 no traceback); 1 a design that cannot be made (infeasible, solver or simulation failure);
@@ -34,16 +34,22 @@ HELP_EPILOG = """examples:
   optilc design spec.yaml --out DIR --force          replace the report in DIR
   optilc design spec.yaml --strict                   exit 3 when the review rejects the design
   optilc schema > optilc-spec.schema.json            the spec's JSON Schema, for editors
+  optilc learn DIR/law --trial T.csv --out NEXT.csv  one learning step on a real machine
+  optilc status DIR/law                              the learning curve of the measured trials
+  optilc report DIR/law                              the report of the measured trials
+  optilc export DIR/law --c OUT/                     C code of the law's update
 
 exit codes:
   0    success (the verdict line says accept, warn or reject)
   1    the design cannot be made (infeasible, solver failure, non-finite simulation)
-  2    bad input: a bad spec, a refused output directory, a usage error
+  2    bad input: a bad spec, a refused output directory, a usage error, a trial file
+       that does not fit the law (or a duplicate / out-of-order trial: nothing written)
   3    --strict only: the design review's verdict is reject (the report is written)
   130  interrupted by Ctrl-C (a previous report stays as it was)
   143  terminated by SIGTERM (a previous report stays as it was)
 
-docs: docs/cli.md (commands), docs/spec.md (the spec), docs/review.md (the design review)"""
+docs: docs/cli.md (commands), docs/spec.md (the spec), docs/review.md (the design review),
+      docs/machine.md (learning on a real machine), docs/c_export.md (the C update)"""
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -4,7 +4,7 @@
 
 - ``law.json``: format name and version, optilc's version, the spec's name and SHA-256, the law's
   kind and parameters, the trial (samples, delay, window, dt), the channels and their CSV column
-  names, the structure, the actuator limits, the Q-filter as second-order sections with how it
+  names, the structure, the Q-filter as second-order sections with how it
   is applied, whether ``optilc learn`` can run the law (and why not), the law's constructor
   fields (:mod:`optilc.machine.law_codec`), the design loop (:mod:`optilc.machine.design_model`)
   and the spec's text;
@@ -143,7 +143,6 @@ def law_files(design, history) -> dict[str, str | bytes]:
                                         if loop.structure == "prefilter" else "feed-forward input u_ff")},
         "units": None if spec.units is None else {"time": spec.units.time, "outputs": spec.units.outputs,
                                                   "inputs": spec.units.inputs},
-        "actuator": None if loop.actuator is None else _actuator(loop.actuator),
         "q_filter": q_filter,
         "reference": {"array": "reference", "shape": list(arrays["reference"].shape)},
         "trials": {"count": int(u_ff.shape[0]), "model": "design model", "u_ff": {"array": "trials.u_ff"},
@@ -156,11 +155,6 @@ def law_files(design, history) -> dict[str, str | bytes]:
     return {f"{LAW_FOLDER}/law.json": json.dumps(meta, indent=1, allow_nan=False) + "\n",
             f"{LAW_FOLDER}/law.npz": npz_bytes(arrays),
             f"{LAW_FOLDER}/u_ff.csv": signals_csv_text(t, {"u_ff": u_ff[-1]})}
-
-
-def _actuator(actuator) -> dict:
-    return {name: None if getattr(actuator, name) is None else np.asarray(getattr(actuator, name)).tolist()
-            for name in ("lower", "upper", "rate")}
 
 
 def _plain(value):
