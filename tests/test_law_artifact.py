@@ -34,6 +34,10 @@ def test_every_shipped_law_loads_back_to_the_update_the_simulation_ran(shipped_r
     table = np.loadtxt(shipped_reports[stem] / "law" / "u_ff.csv", delimiter=",", skiprows=1, ndmin=2)
     np.testing.assert_array_equal(table[:, 1:], u_ff[-1])
     np.testing.assert_allclose(table[:, 0], artifact.t, rtol=1e-12, atol=0)
+    if "trials.theta" in artifact.arrays:  # a parameterised feed-forward: u_ff = Psi theta on every trial
+        Psi = artifact.arrays["law.Psi"]
+        np.testing.assert_allclose(artifact.arrays["trials.theta"] @ Psi.T, u_ff[..., 0], rtol=0,
+                                   atol=1e-10 * max(1.0, float(np.max(np.abs(u_ff)))))
     if artifact.learn_refusal is not None:
         assert meta["kind"] in ("newton", "pd_ilc", "ailc", "ailc_baseline"), artifact.learn_refusal
         with pytest.raises(SpecError, match="optilc learn cannot run this"):

@@ -145,7 +145,38 @@ def _screenshot(page, paths: list[Path]) -> None:
 def test_the_report_reads_in_a_browser(stem, chromium_executable, browser, screenshot_dirs, shipped_reports):
     assert shipped_reports.codes[stem] in (0, 3), (
         f"{stem}: optilc design exited {shipped_reports.codes[stem]}: {shipped_reports.stderr[stem]}")
-    report = shipped_reports[stem] / "report.html"
+    problems = _page_problems(browser, shipped_reports[stem] / "report.html", stem, screenshot_dirs)
+    assert not problems, "\n".join(problems)
+
+
+@pytest.mark.slow
+def test_the_report_of_measured_trials_reads_in_a_browser(chromium_executable, browser, screenshot_dirs,
+                                                          shipped_reports, tmp_path):
+    """``optilc report LAW_DIR`` (issue 12) uses the same page: the same checks on three logged trials."""
+    import shutil
+    import subprocess
+    import sys
+
+    from optilc.machine.artifact import load_law, signals_csv_text
+
+    law = tmp_path / "law"
+    shutil.copytree(shipped_reports["example_5_1"] / "law", law)
+    artifact = load_law(law)
+    optilc = str(Path(sys.executable).parent / "optilc")
+    for k in range(3):
+        trial = tmp_path / f"trial{k}.csv"
+        trial.write_text(signals_csv_text(artifact.t, {"y": artifact.reference - artifact.arrays["trials.e_measured"][k],
+                                                       "u_ff": artifact.arrays["trials.u_ff"][k]}))
+        made = subprocess.run([optilc, "learn", str(law), "--trial", str(trial)], capture_output=True, text=True)
+        assert made.returncode == 0, made.stderr
+    made = subprocess.run([optilc, "report", str(law)], capture_output=True, text=True)
+    assert made.returncode == 0, made.stderr
+    problems = _page_problems(browser, law / "report" / "report.html", "measured-example_5_1", screenshot_dirs)
+    assert not problems, "\n".join(problems)
+
+
+def _page_problems(browser, report: Path, stem: str, screenshot_dirs) -> list[str]:
+    """What is wrong with one report page at each viewport width (empty: nothing)."""
     url = report.resolve().as_uri()
     problems = []
     for width in VIEWPORTS:
@@ -181,4 +212,4 @@ def test_the_report_reads_in_a_browser(stem, chromium_executable, browser, scree
             _screenshot(page, [folder / f"{stem}-{width}.png" for folder in screenshot_dirs])
         finally:
             page.context.close()
-    assert not problems, "\n".join(problems)
+    return problems

@@ -10,8 +10,8 @@
   and the spec's text;
 - ``law.npz``: the arrays those refer to (gains, taps, lifted matrices, the basis matrix Psi, the
   model matrices), the reference, every simulated trial on the design model (``trials.u_ff``,
-  ``trials.y``, ``trials.u_fb``, ``trials.e_measured``: (trials+1, N, channels)) and the
-  Q-filter's sections;
+  ``trials.y``, ``trials.u_fb``, ``trials.e_measured``: (trials+1, N, channels); ``trials.theta``,
+  (trials+1, p), for a parameterised law) and the Q-filter's sections;
 - ``u_ff.csv``: the feed-forward of the last simulated trial (``t``, then one column per
   channel), to play on the machine as a first trial.
 
@@ -116,6 +116,9 @@ def law_files(design, history) -> dict[str, str | bytes]:
                                      "trials.e_measured": history.stack("e_measured"),
                                      "trials.error_norm": history.error_norm}
     delay = assumed_delay(law, design.problem())
+    theta = [None if params is None else params.get("theta") for params in history.params]
+    if theta and all(value is not None for value in theta):  # a parameterised law: theta of every trial
+        arrays["trials.theta"] = np.asarray(theta, dtype=float)
     reason = _learn_support(law)
     tree = model = None
     if reason is None:
@@ -148,6 +151,7 @@ def law_files(design, history) -> dict[str, str | bytes]:
         "trials": {"count": int(u_ff.shape[0]), "model": "design model", "u_ff": {"array": "trials.u_ff"},
                    "y": {"array": "trials.y"}, "u_fb": {"array": "trials.u_fb"},
                    "e_measured": {"array": "trials.e_measured"},
+                   "theta": {"array": "trials.theta"} if "trials.theta" in arrays else None,
                    "error_norm": [float(x) for x in history.error_norm]},
         "law": tree, "design_model": model, "spec_text": spec.source_text,
     }
