@@ -51,3 +51,6 @@ def test_a_second_run_is_byte_identical_apart_from_dates_and_durations(stem, shi
         lines = [p.splitlines() for p in pages]
         where = next(i for i, (a, b) in enumerate(zip(*lines)) if a != b)
         pytest.fail(f"report.html differs at line {where + 1}: {lines[0][where][:160]!r} != {lines[1][where][:160]!r}")
+    # The law artifact has no date or duration at all: byte for byte (law.npz has fixed zip timestamps).
+    for name in ("law.json", "law.npz", "u_ff.csv"):
+        assert (first / "law" / name).read_bytes() == (out / "law" / name).read_bytes(), f"law/{name} differs"
