@@ -161,6 +161,17 @@ def test_a_mimo_state_space_plant_as_a_markov_csv_file(tmp_path):
     np.testing.assert_allclose(fir.spectral_radius, ss.spectral_radius, rtol=0, atol=1e-9)
 
 
+def test_inline_rows_are_the_csv_layout(tmp_path):
+    data = yaml.safe_load(MIMO.read_text(encoding="utf-8"))
+    blocks = _markov_of(design.build(spec.loads(yaml.safe_dump(data))), data["task"]["samples"] + 1)
+    rows = [[float(v) for v in block.ravel()] for block in blocks]
+    inline = design.build(spec.loads(yaml.safe_dump(
+        {**data, "plant": {"kind": "markov", "dt": 0.5, "markov": rows, "outputs": 2, "inputs": 2}})))
+    np.testing.assert_array_equal(_markov_of(inline, blocks.shape[0]), blocks)
+    siso = design.build(spec.loads(yaml.safe_dump(_with_plant({"kind": "markov", "dt": 1.5, "markov": [[0], [0.05]]}))))
+    np.testing.assert_array_equal(_markov_of(siso, 3)[:, 0, 0], [0, 0.05, 0])
+
+
 def test_a_markov_plant_as_the_actual_plant_of_a_transfer_function_design():
     data = _example()
     tf_built = design.build(spec.loads(yaml.safe_dump(data)))
@@ -186,6 +197,13 @@ def test_a_markov_plant_as_the_actual_plant_of_a_transfer_function_design():
                                                    r"\.\.\. \(numbers, h_0 first\) or the name of a CSV file, got 0\.5$"),
     ({"kind": "markov", "dt": 1.5, "markov": [0.0] + [0.1] * MAX_MARKOV},
      r"^plant\.markov: expected at most 2000 Markov parameters \(docs/spec\.md, 'Size limits'\), got 2001"),
+    ({"kind": "markov", "dt": 1.5, "markov": [[0], [1, 2]]}, r"^plant\.markov: expected rows of equal length \(1 "
+                                                              r"numbers, like h_0\), got 2 in h_1 \(entry 1\)$"),
+    ({"kind": "markov", "dt": 1.5, "markov": [[0], "x"]}, r"^plant\.markov: expected every entry a row of numbers"),
+    ({"kind": "markov", "dt": 1.5, "markov": [[0, 0], [0, "x"]]}, r"^plant\.markov: expected a finite number for "
+                                                                  r"h_1\[1\] \(entry 1, column 1\), got 'x'$"),
+    ({"kind": "markov", "dt": 1.5, "markov": [[0, 0], [0, 0]]}, r"^plant\.markov: expected at least one non-zero "
+                                                                r"Markov parameter, got 2 rows of zeros"),
     ({"kind": "markov", "dt": 1.5}, r"^plant\.markov: required key is missing$"),
     ({"kind": "markov", "markov": [0, 1]}, r"^plant\.dt: expected the sample time of the loop in seconds"),
     ({"kind": "markov", "dt": 1.5, "markov": [0, 1], "domain": "discrete"},
@@ -201,7 +219,11 @@ def test_schema_errors_name_the_key(plant, pattern):
 
 @pytest.mark.parametrize("plant, top, pattern", [
     ({"kind": "markov", "dt": 1.5, "markov": [0, 1, 0.5], "outputs": 2}, {},
-     r"^plant\.markov: an inline list is a SISO model's h_0, h_1, \.\.\.; the section says outputs: 2, inputs: 1"),
+     r"^plant\.markov: expected one row of outputs x inputs = 2 x 1 = 2 numbers per lag \(h_k row-major\), got a "
+     r"list of numbers \(a SISO model's h_0, h_1, \.\.\.\)$"),
+    ({"kind": "markov", "dt": 1.5, "markov": [[0, 0, 0], [1, 0.5, 0.2]], "outputs": 2}, {},
+     r"^plant\.markov: expected one row of outputs x inputs = 2 x 1 = 2 numbers per lag \(h_k row-major\), got rows "
+     r"of 3 numbers$"),
     ({"kind": "markov", "dt": 1.5, "markov": [0.5, 1, 0.5]}, {},  # the example's PI feedback has D != 0 as well
      r"^feedback: plant and feedback both have direct feedthrough"),
     ({"kind": "markov", "dt": 1.5, "markov": [0.5, 1, 0.5]}, {"feedback": None, "actuator": {"upper": 5}},
@@ -299,7 +321,7 @@ def test_the_json_schema_describes_the_markov_kind(capsys):
 
     assert cli.main(["schema"]) == 0
     schema = json.loads(capsys.readouterr().out)
-    for value in ([0, 0.1, 0.05], "plant_markov.csv"):
+    for value in ([0, 0.1, 0.05], [[0], [0.1]], "plant_markov.csv"):
         jsonschema.validate(_with_plant({"kind": "markov", "dt": 1.5, "markov": value}), schema)
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(_with_plant({"kind": "markov", "dt": 1.5, "markov": [0, "x"]}), schema)

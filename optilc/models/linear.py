@@ -58,14 +58,7 @@ class LinearPlant:
                   variables: dict[str, float]) -> LinearPlant:
         """From a ``transfer_function``, ``state_space`` or inline ``markov`` section (text coefficients: task variables)."""
         if model.kind == "markov":
-            if model.outputs * model.inputs != 1 and not isinstance(model.markov, str):
-                raise SpecError(f"an inline list is a SISO model's h_0, h_1, ...; the section says outputs: "
-                                f"{model.outputs}, inputs: {model.inputs}: give a MIMO model's parameters in a CSV "
-                                "file (docs/spec.md, kind: markov)", path=f"{path}.markov")
-            if isinstance(model.markov, str):
-                raise SpecError(f"the Markov parameters are in the file {model.markov!r}: build the plant with "
-                                "optilc.design.plants.build, which reads it", path=f"{path}.markov")
-            return from_markov(np.asarray(model.markov, dtype=float).reshape(-1, 1, 1), dt=dt, name=name, path=path)
+            return _inline_markov(model, dt=dt, name=name, path=path)
         if model.kind == "transfer_function":
             num = coefficients(model.num, variables, path=f"{path}.num")
             den = coefficients(model.den, variables, path=f"{path}.den")
@@ -206,6 +199,22 @@ def from_state_space(A, B, C, D, *, dt: float, continuous: bool, method: str = "
                            continuous=sys)
     return LinearPlant(control.ss(A, B, C, D, dt), name=name,
                        description=f"discrete state space ({nx} states), dt = {dt:g} s")
+
+
+def _inline_markov(model, *, dt: float, name: str, path: str) -> LinearPlant:
+    """A ``markov`` section's inline parameters: a SISO list, or rows of outputs x inputs numbers (row-major)."""
+    if isinstance(model.markov, str):
+        raise SpecError(f"the Markov parameters are in the file {model.markov!r}: build the plant with "
+                        "optilc.design.plants.build, which reads it", path=f"{path}.markov")
+    ny, nu = model.outputs, model.inputs
+    rows = isinstance(model.markov[0], tuple)
+    width = len(model.markov[0]) if rows else 1
+    if width != ny * nu:
+        got = f"rows of {width} numbers" if rows else "a list of numbers (a SISO model's h_0, h_1, ...)"
+        raise SpecError(f"expected one row of outputs x inputs = {ny} x {nu} = {ny * nu} numbers per lag (h_k "
+                        f"row-major), got {got}", path=f"{path}.markov")
+    blocks = np.asarray(model.markov, dtype=float).reshape(-1, ny, nu)
+    return from_markov(blocks, dt=dt, name=name, path=path)
 
 
 def from_markov(markov, *, dt: float, name: str = "plant", path: str | None = None,

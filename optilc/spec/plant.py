@@ -59,8 +59,12 @@ def _shown(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _markov(value: Any) -> tuple[float, ...] | str:
-    """Markov parameters h_0, h_1, ... inline (a SISO list of numbers), or the name of a CSV file."""
+def _markov(value: Any) -> tuple[float, ...] | tuple[tuple[float, ...], ...] | str:
+    """Markov parameters h_0, h_1, ... inline, or the name of a CSV file.
+
+    Inline: a list of numbers (SISO), or a list of rows, one per lag, each the outputs x inputs
+    entries of h_k in row-major order (MIMO; the section's ``outputs`` and ``inputs`` say the shape).
+    """
     if isinstance(value, str):
         if not value.strip():
             raise PydanticCustomError("markov", "expected a list of Markov parameters or a CSV file name, got ''")
@@ -74,24 +78,48 @@ def _markov(value: Any) -> tuple[float, ...] | str:
         raise PydanticCustomError("markov", "expected at most {limit} Markov parameters (docs/spec.md, 'Size "
                                   "limits'), got {count}; keep the lags where the impulse response has not died "
                                   "out", {"limit": MAX_MARKOV, "count": len(value)})
-    parameters = []
-    for index, item in enumerate(value):
-        try:
-            parameters.append(_number(item))
-        except PydanticCustomError:
-            raise PydanticCustomError("markov", "expected a finite number for h_{index} (entry {index}), got {value}",
-                                      {"index": index, "value": _shown(item)}) from None
+    if isinstance(value[0], (list, tuple)):
+        rows = tuple(_markov_row(row, index, len(value[0])) for index, row in enumerate(value))
+        if not any(any(row) for row in rows):
+            raise PydanticCustomError("markov", "expected at least one non-zero Markov parameter, got {count} rows of "
+                                      "zeros (no input reaches the output)", {"count": len(rows)})
+        return rows
+    parameters = tuple(_markov_number(item, f"h_{index} (entry {index})") for index, item in enumerate(value))
     if not any(parameters):
         raise PydanticCustomError("markov", "expected at least one non-zero Markov parameter, got {count} zeros "
                                   "(no input reaches the output)", {"count": len(parameters)})
-    return tuple(parameters)
+    return parameters
+
+
+def _markov_number(item: Any, what: str) -> float:
+    try:
+        return _number(item)
+    except PydanticCustomError:
+        raise PydanticCustomError("markov", "expected a finite number for {what}, got {value}",
+                                  {"what": what, "value": _shown(item)}) from None
+
+
+def _markov_row(row: Any, index: int, width: int) -> tuple[float, ...]:
+    if not isinstance(row, (list, tuple)) or not row:
+        raise PydanticCustomError("markov", "expected every entry a row of numbers (h_{index}: its outputs x inputs "
+                                  "entries, row-major) like the first, got {value}",
+                                  {"index": index, "value": _shown(row)})
+    if len(row) != width:
+        raise PydanticCustomError("markov", "expected rows of equal length ({width} numbers, like h_0), got "
+                                  "{count} in h_{index} (entry {index})",
+                                  {"width": width, "count": len(row), "index": index})
+    return tuple(_markov_number(item, f"h_{index}[{column}] (entry {index}, column {column})")
+                 for column, item in enumerate(row))
 
 
 #: Markov parameters inline or a CSV file (docs/spec.md, kind: markov).
-MarkovParameters = Annotated[Union[tuple[float, ...], str], BeforeValidator(_markov), WithJsonSchema({
-    "description": "Markov parameters h_0, h_1, ... (numbers, h_0 first; SISO), or a CSV file relative to the "
-                   "spec with one row per lag",
+MarkovParameters = Annotated[Union[tuple[float, ...], tuple[tuple[float, ...], ...], str], BeforeValidator(_markov),
+                             WithJsonSchema({
+    "description": "Markov parameters h_0, h_1, ... (numbers, h_0 first; SISO), one row of outputs x inputs "
+                   "numbers per lag (row-major; MIMO), or a CSV file relative to the spec with one row per lag",
     "anyOf": [{"type": "array", "items": {"type": "number"}, "minItems": 1, "maxItems": MAX_MARKOV},
+              {"type": "array", "items": {"type": "array", "items": {"type": "number"}, "minItems": 1},
+               "minItems": 1, "maxItems": MAX_MARKOV},
               {"type": "string", "minLength": 1}]})]
 Channels = Annotated[int, Field(ge=1), BeforeValidator(_integer)]
 
@@ -102,7 +130,7 @@ class MarkovModel(SpecModel):
     kind: Literal["markov"]
     markov: MarkovParameters
     dt: Annotated[float, Field(gt=0), BeforeValidator(_number)] | None = None
-    #: Channels of a MIMO model read from a CSV file (outputs x inputs columns, row-major).
+    #: Channels of a MIMO model (its rows or CSV columns hold outputs x inputs numbers, row-major).
     outputs: Channels = 1
     inputs: Channels = 1
 
