@@ -84,6 +84,19 @@ def test_the_plant_section_and_its_yaml_read_back_to_the_same_floats(open_loop):
         assert fact in comments, fact
 
 
+def test_the_csv_text_is_the_file_a_markov_section_reads(open_loop, tmp_path):
+    (tmp_path / "plant_markov.csv").write_text(open_loop.csv_text())
+    section = open_loop.plant_section(csv="plant_markov.csv")
+    assert section == {"kind": "markov", "dt": DT, "markov": "plant_markov.csv"}
+    path = tmp_path / "spec.yaml"
+    path.write_text(yaml.safe_dump({"name": "from-csv", "plant": section, "task": {"samples": 100, "reference": 1.0},
+                                    "learning": {"law": "p_type", "eta": 1.0, "delay": 2}}))
+    built = design.build(spec.load(path))
+    np.testing.assert_array_equal(markov_parameters(built.loop.plant.system, 200), open_loop.markov)  # bit for bit
+    assert built.loop.plant.description == "FIR model of 200 Markov parameters (plant_markov.csv), dt = 0.01 s"
+    assert open_loop.csv_text().splitlines()[len(open_loop.comments())] == "h"
+
+
 def test_numbers_are_written_with_a_decimal_point():
     assert identify_module._number(1e-05) == "1.0e-05" and float("1.0e-05") == 1e-05
     assert identify_module._number(2.5e+16) == "2.5e+16" and identify_module._number(0.1) == "0.1"
@@ -198,6 +211,12 @@ def test_a_mimo_trial_gives_rows_and_channels(tmp_path):
             "learning": {"law": "p_type", "eta": [[0.5, 0], [0, 0.5]]}}
     built = design.build(spec.loads(yaml.safe_dump(mimo)))
     assert built.loop.plant.description == "FIR model of 40 Markov parameters, 2 x 2, dt = 0.1 s"
+    (tmp_path / "mimo_markov.csv").write_text(found.csv_text())
+    assert found.csv_text().splitlines()[len(found.comments())] == "h11,h12,h21,h22"
+    path = tmp_path / "mimo.yaml"
+    path.write_text(yaml.safe_dump({**mimo, "plant": found.plant_section(csv="mimo_markov.csv")}))
+    from_csv = design.build(spec.load(path))
+    np.testing.assert_array_equal(markov_parameters(from_csv.loop.plant.system, 40), found.markov)
 
 
 # ---------------------------------------------------------------------------------------------

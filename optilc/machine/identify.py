@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from optilc.analysis.markov_estimation import MarkovEstimate, estimate_markov
+from optilc.design.plants import markov_column_names
 from optilc.errors import SpecError
 from optilc.machine.trial_files import TrialFile, TrialFileError, read_trial
 
@@ -133,66 +134,82 @@ class IdentifiedPlant:
         return ("the loop u_ff -> y (no u recorded, so the recorded feed-forward u_ff): the design map with the "
                 "loop's feedback included")
 
-    def plant_section(self) -> dict:
-        """The ``plant`` section ``{"kind": "markov", "dt": ..., "markov": [...]}`` (rows and channels for MIMO)."""
+    def plant_section(self, *, csv: str | None = None) -> dict:
+        """The ``plant`` section ``{"kind": "markov", "dt": ..., "markov": [...]}`` (rows and channels for MIMO).
+
+        With ``csv``, ``markov`` is that file name instead (the file :meth:`csv_text` writes).
+        """
         markov = self.markov
         section = {"kind": "markov", "dt": self.dt}
-        if (self.outputs, self.inputs) == (1, 1):
+        if csv is not None:
+            section["markov"] = csv
+            if (self.outputs, self.inputs) != (1, 1):
+                section["outputs"], section["inputs"] = self.outputs, self.inputs
+        elif (self.outputs, self.inputs) == (1, 1):
             section["markov"] = [float(value) for value in markov[:, 0, 0]]
         else:
             section["outputs"], section["inputs"] = self.outputs, self.inputs
             section["markov"] = [[float(value) for value in block.ravel()] for block in markov]
         return section
 
+    def comments(self) -> list[str]:
+        """Where the model came from, as ``#`` comment lines: the trial file and its sha256, the map, the
+        estimated delay, the number of parameters and the noise."""
+        e = self.estimate
+        noise = ", ".join(f"{value:.4g}" for value in e.noise_std)
+        source = (f"estimated from the residual ({e.samples - e.parameters * self.inputs} degrees of freedom)"
+                  if e.noise_std_estimated else "given")
+        use = ("A spec using this model should have no feedback section: the feedback is inside it."
+               if self.input_name == "u_ff" else "Use it with the spec's feedback section (the controller of the loop).")
+        lines = [
+            "Design model identified by optilc identify from one recorded, excited trial:",
+            f"  trial file: {self.source}",
+            f"  sha256:     {self.sha256}",
+            f"  samples:    {e.samples}, dt = {self.dt!r} s (read off t)",
+            f"Map identified: {self.map_words}.",
+            f"  {use}",
+            f"Estimated delay: {e.delay} sample(s): h_{e.delay} is the first Markov parameter significant at "
+            f"{100 * e.confidence:.3g} % confidence (|h| > {e.z:.3g} standard errors);",
+            f"  h_{e.delay} = {_matrix_text(e.first_markov)} +/- {_matrix_text(e.standard_errors[e.delay])} "
+            "(1 standard error)",
+        ]
+        if e.delay > 0:
+            lines.append(f"  h_0 .. h_{e.delay - 1} are within the noise and written as 0 (small, not shown to be zero).")
+        lines.append(f"Markov parameters: K = {e.parameters} ({self.parameters_choice}); the model takes h_k = 0 for "
+                     "k >= K.")
+        if self.tail_significant:
+            lines.append(f"  WARNING: some of the last {max(1, int(np.ceil(TAIL_SHARE * e.parameters)))} parameters "
+                         "are still significant: the impulse response may not have died out; identify with more "
+                         "parameters.")
+        lines += [f"Noise std (per output): {noise}, {source}.",
+                  f"Regressor condition number: {e.condition_number:.3g}."]
+        return [f"# {line}" for line in lines]
+
     def yaml_text(self) -> str:
-        """The plant section as a YAML document, with comments saying where it came from.
+        """The plant section as a YAML document, with :meth:`comments` saying where it came from.
 
         Numbers are written so that they read back as the same floats (shortest round-trip text,
         with a decimal point so every YAML 1.1 reader takes them for numbers).
         """
-        e = self.estimate
         section = self.plant_section()
-        first = e.first_markov
-        se = e.standard_errors[e.delay]
-        noise = ", ".join(f"{value:.4g}" for value in e.noise_std)
-        source = (f"estimated from the residual ({e.samples - e.parameters * self.inputs} degrees of freedom)"
-                  if e.noise_std_estimated else "given")
-        lines = [
-            "# Design model identified by optilc identify from one recorded, excited trial:",
-            f"#   trial file: {self.source}",
-            f"#   sha256:     {self.sha256}",
-            f"#   samples:    {e.samples}, dt = {self.dt!r} s (read off t)",
-            f"# Map identified: {self.map_words}.",
-        ]
-        if self.input_name == "u_ff":
-            lines.append("#   A spec using this model should have no feedback section: the feedback is inside it.")
-        else:
-            lines.append("#   Use it with the spec's feedback section (the controller of the loop).")
-        lines += [
-            f"# Estimated delay: {e.delay} sample(s): h_{e.delay} is the first Markov parameter significant at "
-            f"{100 * e.confidence:.3g} % confidence (|h| > {e.z:.3g} standard errors);",
-            f"#   h_{e.delay} = {_matrix_text(first)} +/- {_matrix_text(se)} (1 standard error)",
-            *([f"#   h_0 .. h_{e.delay - 1} are within the noise and written as 0 (small, not shown to be zero)."]
-              if e.delay > 0 else []),
-            f"# Markov parameters: K = {e.parameters} ({self.parameters_choice}); the model takes h_k = 0 for k >= K.",
-        ]
-        if self.tail_significant:
-            lines.append(f"#   WARNING: some of the last {max(1, int(np.ceil(TAIL_SHARE * e.parameters)))} parameters "
-                         "are still significant: the impulse response may not have died out; identify with more "
-                         "parameters.")
-        lines += [
-            f"# Noise std (per output): {noise}, {source}.",
-            f"# Regressor condition number: {e.condition_number:.3g}.",
-            "kind: markov",
-            f"dt: {_number(self.dt)}",
-        ]
+        lines = [*self.comments(), "kind: markov", f"dt: {_number(self.dt)}"]
         if "outputs" in section:
             lines += [f"outputs: {section['outputs']}", f"inputs: {section['inputs']}", "markov:"]
             lines += [f"  - [{', '.join(_number(value) for value in row)}]   # h_{k}"
                       for k, row in enumerate(section["markov"])]
         else:
             lines.append("markov: [" + _wrapped([_number(value) for value in section["markov"]]) + "]")
-        return "\n".join(line for line in lines if line) + "\n"
+        return "\n".join(lines) + "\n"
+
+    def csv_text(self) -> str:
+        """The Markov parameters as the CSV file a ``kind: markov`` section reads (``markov: FILE.csv``).
+
+        One row per lag, h_0 first, under the header ``h`` (SISO) or ``h11, h12, ...`` (MIMO, row-major),
+        after :meth:`comments`; numbers as ``repr(float)``, so the file reads back bit for bit.
+        """
+        lines = [*self.comments(), ",".join(markov_column_names(self.outputs, self.inputs))]
+        lines += [",".join(repr(float(value)) for value in block.ravel()) for block in self.markov]
+        return "\n".join(lines) + "\n"
 
     def summary(self) -> str:
         """One line for the CLI."""
