@@ -223,3 +223,12 @@ def test_export_writes_c_for_a_fixed_map_and_status_prints_an_empty_log(law_dir,
     assert cli.main(["export", str(law_dir), "--c", str(tmp_path / "c")]) == 0
     assert sorted(p.name for p in (tmp_path / "c").iterdir()) == ["optilc_update.c", "optilc_update.h"]
     assert "p_type update of 60 samples (delay 1)" in capsys.readouterr().err
+
+
+def test_the_staged_file_of_a_killed_step_is_removed_by_the_next_step(law_dir, tmp_path):
+    artifact = load_law(law_dir)
+    litter = tmp_path / ".next.csv.optilc-999999999-abc.tmp"  # no process has this id
+    litter.write_text("half a file")
+    learn_step(law_dir, simulated_trial(artifact, 0, tmp_path), out=tmp_path / "next.csv")
+    assert not litter.exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".next.csv")]

@@ -233,11 +233,25 @@ def _next_text(artifact, t, u_next: np.ndarray) -> str:
     return signals_csv_text(np.asarray(t, dtype=float), {"u_ff": u_next})
 
 
+def _clean_staged(target: Path) -> None:
+    """Remove staged files of steps whose process was killed (``.NEXT.csv.optilc-<pid>-*.tmp``)."""
+    import re
+
+    from optilc.report.output_dir import process_running
+
+    pattern = re.compile(rf"^\.{re.escape(target.name)}\.optilc-(\d+)-.*\.tmp$")
+    for entry in target.parent.iterdir():
+        match = pattern.match(entry.name)
+        if match and not process_running(int(match[1])):
+            entry.unlink(missing_ok=True)
+
+
 def _stage(target: Path, text: str) -> Path:
     """``text`` in a synced temporary file beside ``target`` (moved into place after the commit)."""
     folder = target.parent
     if not folder.is_dir():
         raise SpecError(f"cannot write {target}: its folder does not exist", path="--out")
+    _clean_staged(target)
     descriptor, name = tempfile.mkstemp(prefix=f".{target.name}.optilc-{os.getpid()}-", suffix=".tmp", dir=folder)
     with os.fdopen(descriptor, "w", encoding="utf-8", newline="\n") as handle:
         handle.write(text)

@@ -23,7 +23,7 @@ import re
 import shutil
 from pathlib import Path
 
-__all__ = ["ATOMIC_EXCHANGE", "clean_litter", "replace_directory"]
+__all__ = ["ATOMIC_EXCHANGE", "clean_litter", "process_running", "replace_directory"]
 
 _AT_FDCWD = -100
 _RENAME_EXCHANGE = 2
@@ -169,7 +169,7 @@ def clean_litter(target: Path) -> list[Path]:
         return removed
     for entry in target.parent.iterdir():
         match = _LITTER.match(entry.name)
-        if match and match["name"] == target.name and not _running(int(match["pid"])):
+        if match and match["name"] == target.name and not process_running(int(match["pid"])):
             shutil.rmtree(entry, ignore_errors=True)
             removed.append(entry)
     if target.is_dir():
@@ -186,7 +186,7 @@ def _clean_old_writer_litter(target: Path) -> list[Path]:
     removed = []
     for entry in list(target.iterdir()):
         match = re.match(r"^\.(?P<file>report\.html|summary\.json)\.(?P<pid>\d+)\.(?P<kind>new|old)$", entry.name)
-        if not match or _running(int(match["pid"])):
+        if not match or process_running(int(match["pid"])):
             continue
         if match["kind"] == "old" and not (target / match["file"]).exists():
             os.replace(entry, target / match["file"])
@@ -196,8 +196,8 @@ def _clean_old_writer_litter(target: Path) -> list[Path]:
     return removed
 
 
-def _running(pid: int) -> bool:
-    """Whether a process with this id exists (this one counts as running)."""
+def process_running(pid: int) -> bool:
+    """Whether a process with this id exists (this one counts as running): is its litter still in use?"""
     if pid == os.getpid():
         return True
     try:
