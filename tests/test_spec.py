@@ -177,6 +177,17 @@ def test_bad_value_names_path_expected_and_found(old, new, pattern):
     assert re.search(pattern, message), message
 
 
+def test_an_integer_beyond_int64_is_a_number():
+    """10**30 once reached np.isfinite, which cannot take it (a TypeError traceback from validate)."""
+    from optilc.spec.fields import _number
+
+    assert _number(10 ** 30) == 1e30
+    assert loads(edit(("eta: 9.2", "eta: 1000000000000000000000000000000"))).learning.eta == 1e30
+    for huge in (10 ** 400, -(10 ** 400)):
+        with pytest.raises(Exception, match="expected a finite number"):
+            _number(huge)
+
+
 @pytest.mark.parametrize("old, new, path, suggestion, valid", [
     ("num: [1.8]", "nmu: [1.8]", "plant.nmu", "num", "kind, num, den, dt, domain, method"),
     ("trials: 20", "trails: 20", "verify.trails", "trials", "trials, actual, noise"),

@@ -10,9 +10,9 @@ Signals are text expressions of ``t`` and ``k`` checked by :mod:`optilc.spec.exp
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any, Union
 
-import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag, WithJsonSchema, model_validator
 from pydantic_core import PydanticCustomError
 
@@ -31,9 +31,13 @@ __all__ = ["CsvSignal", "SpecModel"]
 def _number(value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise PydanticCustomError("number", "expected a number")
-    if not np.isfinite(value):
+    try:  # float(), not np.isfinite: an integer beyond int64 (10**30) is a number too
+        number = float(value)
+    except OverflowError:  # beyond float64
+        raise PydanticCustomError("number", "expected a finite number") from None
+    if not math.isfinite(number):
         raise PydanticCustomError("number", "expected a finite number")
-    return float(value)
+    return number
 
 
 def _integer(value: Any) -> int:
