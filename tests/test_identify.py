@@ -80,7 +80,8 @@ def test_the_plant_section_and_its_yaml_read_back_to_the_same_floats(open_loop):
     assert yaml.safe_load(text) == section  # PyYAML's YAML 1.1 resolver: every number a float, bit for bit
     comments = "\n".join(line for line in text.splitlines() if line.startswith("#"))
     for fact in ("TRIAL.csv", open_loop.sha256, "Estimated delay: 2 sample(s)", "K = 200", "Noise std",
-                 "the plant u -> y", "h_0 .. h_1 are within the noise and written as 0"):
+                 "the plant u -> y", "h_0 .. h_1 are within the noise and written as 0",
+                 "a feedback controller of the machine goes in the spec's feedback section"):
         assert fact in comments, fact
 
 
@@ -217,6 +218,31 @@ def test_a_mimo_trial_gives_rows_and_channels(tmp_path):
     path.write_text(yaml.safe_dump({**mimo, "plant": found.plant_section(csv="mimo_markov.csv")}))
     from_csv = design.build(spec.load(path))
     np.testing.assert_array_equal(markov_parameters(from_csv.loop.plant.system, 40), found.markov)
+
+
+def test_the_shipped_design_files_are_what_their_recipe_makes(tmp_path, monkeypatch):
+    """designs/identified_markov.yaml's comment: the simulated trial and the model identified from it."""
+    from optilc.design.plants import read_markov_csv
+    from optilc.machine.trial_files import read_trial
+
+    designs = REPO / "designs"
+    plant = from_transfer_function([2], [0.05, 1], dt=0.01, continuous=True)
+    rng = np.random.default_rng(0)
+    u = rng.standard_normal((1000, 1))
+    n = 0.01 * rng.standard_normal((1000, 1))
+    y = TwoDofLoop(plant=plant).simulate(u, np.zeros((1000, 1))).y + n
+    shipped = read_trial(designs / "identified_markov_trial.csv", required=("y", "u"), optional=())
+    np.testing.assert_array_equal(shipped.t, 0.01 * np.arange(1000))
+    np.testing.assert_array_equal(shipped.signal("u"), u)
+    np.testing.assert_allclose(shipped.signal("y"), y, rtol=0, atol=1e-13)  # CasADi's sums, bit for bit here
+    monkeypatch.chdir(designs)  # the trial named as in the model's comments
+    found = identify("identified_markov_trial.csv")
+    model_text = (designs / "identified_markov.csv").read_text()
+    assert f"#   sha256:     {shipped.sha256}" in model_text
+    model = read_markov_csv(model_text, outputs=1, inputs=1, name="identified_markov.csv", path="plant.markov")
+    # Least squares through LAPACK's SVD: the same numbers up to the last bits of another BLAS.
+    np.testing.assert_allclose(model, found.markov, rtol=1e-9, atol=1e-15)
+    assert found.csv_text().splitlines()[:len(found.comments())] == model_text.splitlines()[:len(found.comments())]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -160,7 +160,8 @@ class IdentifiedPlant:
         source = (f"estimated from the residual ({e.samples - e.parameters * self.inputs} degrees of freedom)"
                   if e.noise_std_estimated else "given")
         use = ("A spec using this model should have no feedback section: the feedback is inside it."
-               if self.input_name == "u_ff" else "Use it with the spec's feedback section (the controller of the loop).")
+               if self.input_name == "u_ff" else "The plant alone: a feedback controller of the machine goes in the "
+               "spec's feedback section.")
         lines = [
             "Design model identified by optilc identify from one recorded, excited trial:",
             f"  trial file: {self.source}",
@@ -174,7 +175,8 @@ class IdentifiedPlant:
             "(1 standard error)",
         ]
         if e.delay > 0:
-            lines.append(f"  h_0 .. h_{e.delay - 1} are within the noise and written as 0 (small, not shown to be zero).")
+            hidden = "h_0 is" if e.delay == 1 else f"h_0 .. h_{e.delay - 1} are"
+            lines.append(f"  {hidden} within the noise and written as 0 (small, not shown to be zero).")
         lines.append(f"Markov parameters: K = {e.parameters} ({self.parameters_choice}); the model takes h_k = 0 for "
                      "k >= K.")
         if self.tail_significant:
