@@ -134,11 +134,17 @@ def test_next_csv_is_not_overwritten_unless_it_is_the_last_issued_input_or_force
     artifact = load_law(law_dir)
     out = tmp_path / "next.csv"
     out.write_text("someone else's file\n")
-    with pytest.raises(SpecError, match="exists and is not the input this law issued last; not overwritten"):
+    with pytest.raises(SpecError, match="exists and is neither the input this law issued last nor the one this "
+                                        "trial applied; not overwritten"):
         learn_step(law_dir, simulated_trial(artifact, 0, tmp_path), out=out)
     assert out.read_text() == "someone else's file\n"
     learn_step(law_dir, tmp_path / "trial0.csv", out=out, force=True)
     learn_step(law_dir, simulated_trial(artifact, 1, tmp_path), out=out)  # its own previous output: replaced
+    # The file a trial played (the first trial's zeros, written by hand) may be replaced by its successor.
+    played = tmp_path / "played.csv"
+    played.write_text(signals_csv_text(artifact.t, {"u_ff": artifact.simulated_u_ff()[2]}))
+    learn_step(law_dir, simulated_trial(artifact, 2, tmp_path), out=played)
+    np.testing.assert_allclose(read_next(played)[:, 1], artifact.simulated_u_ff()[3][:, 0], rtol=0, atol=1e-11)
 
 
 def test_a_step_killed_between_commit_and_rename_is_resumed_from_the_log(law_dir, tmp_path, monkeypatch):
@@ -205,13 +211,15 @@ def test_the_report_of_measured_trials_has_the_review_and_both_runs(law_dir, tmp
     written = write_measured_report(law_dir)
     assert sorted(p.name for p in written) == ["report.html", "summary.json"]
     summary = json.loads((law_dir / "report" / "summary.json").read_text())
-    assert summary["measured"]["trials"] == 4 and summary["verification"]["trials"] == 3
-    np.testing.assert_allclose(summary["verification"]["error_norm"], artifact.arrays["trials.error_norm"][:4],
-                               rtol=1e-12)
-    assert summary["verification"]["actual"]["plant"] == "design model (simulated at design time)"
+    machine = summary["verification"]["actual"]
+    assert summary["measured"]["trials"] == 4 and machine["trials"] == 3 and machine["plant"] == "machine (measured)"
+    np.testing.assert_allclose(machine["error_norm"], artifact.arrays["trials.error_norm"][:4], rtol=1e-12)
+    # The first run is the design's own simulation on the design model, from the artifact.
+    np.testing.assert_allclose(summary["verification"]["error_norm"], artifact.arrays["trials.error_norm"], rtol=1e-12)
     assert summary["review"]["verdict"] in ("accept", "warn", "reject")
     html = (law_dir / "report" / "report.html").read_text()
     assert "machine (measured)" in html and 'id="verdict"' in html
+    assert "optilc report of measured trials: example-5-1" in html and "On the machine, over 3 measured trials" in html
     with pytest.raises(SpecError, match="already holds"):
         write_measured_report(law_dir)
     write_measured_report(law_dir, force=True)

@@ -38,6 +38,7 @@ def encode_loop(loop) -> tuple[dict, dict[str, np.ndarray]]:
     tree = {"plant": _encode_system(loop.plant.system, "plant", arrays),
             "plant_description": _description(loop.plant),
             "feedback": None if loop.feedback is None else _encode_system(loop.feedback.system, "feedback", arrays),
+            "feedback_description": None if loop.feedback is None else getattr(loop.feedback, "description", ""),
             "structure": loop.structure,
             "prefilter": None if loop.prefilter is None else _plain_fields(loop.prefilter),
             "actuator": None if loop.actuator is None else {
@@ -47,10 +48,11 @@ def encode_loop(loop) -> tuple[dict, dict[str, np.ndarray]]:
 
 
 def _description(plant) -> str:
-    kind = type(plant).__name__
-    if kind == "LinearPlant":
-        return f"linear plant {plant.name}: {plant.description}".rstrip(": ")
-    return f"the linearisation at the initial state of the non-linear plant {getattr(plant, 'name', kind)}"
+    """How the design report described the plant (a non-linear one: stored as its linearisation)."""
+    text = getattr(plant, "description", "") or getattr(plant, "name", type(plant).__name__)
+    if type(plant).__name__ == "LinearPlant":
+        return text
+    return f"the linearisation at the initial state of: {text}"
 
 
 def _encode_system(system, name: str, arrays: dict) -> dict:
@@ -87,7 +89,8 @@ def decode_loop(tree: dict, arrays) -> object:
         plant = LinearPlant(system=_decode_system(tree["plant"], arrays, "plant"), name="plant",
                             description=str(tree.get("plant_description", "")))
         feedback = None if tree["feedback"] is None else LinearPlant(
-            system=_decode_system(tree["feedback"], arrays, "feedback"), name="feedback")
+            system=_decode_system(tree["feedback"], arrays, "feedback"), name="feedback",
+            description=str(tree.get("feedback_description") or ""))
         prefilter = None
         if tree["prefilter"] is not None:
             fields = {key: tuple(value) if isinstance(value, list) else value for key, value in tree["prefilter"].items()}

@@ -22,7 +22,6 @@ from optilc.errors import SpecError
 __all__ = ["MACHINE_LABEL", "measured_history", "write_measured_report"]
 
 MACHINE_LABEL = "machine (measured)"
-SIMULATED_LABEL = "design model (simulated at design time)"
 
 
 def measured_history(artifact, trials):
@@ -84,14 +83,14 @@ def write_measured_report(law_dir, *, out=None, force: bool = False) -> list[Pat
     problem = artifact.problem()
     certificate = analysis.certify(artifact.law, problem)
     runs = []
-    for label, history in ((MACHINE_LABEL, measured_history(artifact, trials)),
-                           (SIMULATED_LABEL, simulated_history(artifact))):
+    for label, history in (("design model", simulated_history(artifact)),
+                           (MACHINE_LABEL, measured_history(artifact, trials))):
         runs.append(report.model.Verification(label=label, history=history,
                                               assessment=studies.assess(history, artifact.law, problem)))
     review = studies.review_design(certificate, runs, zeros=analysis.design_zeros(artifact.loop),
                                    actuator=artifact.loop.actuator, noisy=True)
-    model = report.build(design, certificate, runs, review=review)
-    model.summary["measured"] = {"source": str(log_path), "trials": len(trials),
-                                 "trial_files": [Path(t.trial_file).name for t in trials],
-                                 "recorded_utc": [t.recorded_utc for t in trials]}
+    measured = {"label": MACHINE_LABEL, "source": str(log_path), "trials": len(trials),
+                "trial_files": [Path(t.trial_file).name for t in trials],
+                "recorded_utc": [t.recorded_utc for t in trials]}
+    model = report.build(design, certificate, runs, review=review, measured=measured)
     return report.write(model, out_dir, force=force)

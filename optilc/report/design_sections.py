@@ -45,7 +45,8 @@ def _task_rows(design) -> list:
             ["input disturbance", _signal_text(spec.task.disturbance.input)]]
 
 
-def _design_section(design) -> dict:
+def _design_section(design, *, actual: str | None = None) -> dict:
+    """What was designed; ``actual`` describes the plant the second run used when it is not a spec plant."""
     spec, loop = design.spec, design.loop
     feedback = loop.feedback.description if loop.feedback is not None else "none (open loop)"
     parameters = ", ".join(f"{k} = {_short(v)}" for k, v in design.law.parameters().items())
@@ -62,7 +63,8 @@ def _design_section(design) -> dict:
         ["learning law", design.law.name],
         ["law parameters", parameters],
         ["verification trials", str(design.trials)],
-        ["actual plant", design.actual_loop.plant.description if design.actual_loop else "none (design model only)"],
+        ["actual plant", actual or (design.actual_loop.plant.description if design.actual_loop
+                                    else "none (design model only)")],
     ]
     paragraphs = [spec.description] if spec.description else []
     if loop.nonlinear_plant and hasattr(loop.plant, "rhs"):

@@ -69,7 +69,7 @@ class Verification:
 def build(design, certificate, runs: list[Verification], *, date: str | None = None,
           generalisation: tuple = (), drawn: tuple = (), noise=None, delay_study=None,
           identification=None, schemes=None, gain_bounds=None, trajectory_iterations=None,
-          robot=None, review=None, frequency=None) -> ReportModel:
+          robot=None, review=None, frequency=None, measured: dict | None = None) -> ReportModel:
     """Assemble the report of one design.
 
     Parameters
@@ -112,6 +112,10 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         The design review (:func:`optilc.studies.review_design`): the verdict box at the top, the
         findings section, and ``review`` in summary.json. None: the page says the design was not
         reviewed and summary.json's ``review`` is null.
+    measured : dict or None
+        A report of trials measured on a machine (``optilc report LAW_DIR``): ``label`` (the run of
+        ``runs`` that holds them), ``source`` (the trial log) and ``trials``; the title, the
+        headline and summary.json's ``measured`` say so. None: a design report.
     """
     spec = design.spec
     date = date or _datetime.datetime.now(_datetime.timezone.utc).isoformat(timespec="seconds")
@@ -120,7 +124,8 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
     from optilc.report import figures
 
     sections = [
-        _design_section(design),
+        _design_section(design, actual=None if measured is None else
+                        f"the machine: {measured['trials']} measured trials ({measured['source']})"),
         certificate_section(design, certificate, figures, frequency=frequency),
         *[_verification_section(design, certificate, run, figures, index) for index, run in enumerate(runs)],
     ]
@@ -195,6 +200,11 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
                         f"{nominal.error_norm[0]:.4g} to {nominal.error_norm[-1]:.4g} rad.")
     else:
         summary_line = _summary_line(certificate, nominal, review)
+    title = f"optilc design report: {spec.name}"
+    if measured is not None:
+        summary["measured"] = plain(measured)
+        title = f"optilc report of measured trials: {spec.name}"
+        summary_line += " " + _measured_line(runs, measured)
     from optilc.report.review_section import review_headline, review_section
 
     summary["review"] = None if review is None else plain(review.summary())
@@ -202,7 +212,7 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         sections.insert(0, review_section(review))
     context = {
         "timings": _timings(design, robot),
-        "title": f"optilc design report: {spec.name}",
+        "title": title,
         "review": None if review is None else review_headline(review),
         "header": {"optilc_version": __version__, "date": date, "spec_name": spec.name,
                    "spec_sha256": spec.sha256, "spec_path": spec.source_path, "libraries": versions,
@@ -211,6 +221,21 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         "sections": sections,
     }
     return ReportModel(context=context, summary=summary)
+
+
+def _measured_line(runs, measured: dict) -> str:
+    """The machine's trials in the headline: how many, from where to where, and whether they stalled."""
+    history = next(run.history for run in runs if run.label == measured["label"])
+    norms = np.asarray(history.error_norm, dtype=float)
+    line = (f"On the machine, over {len(norms) - 1} measured trials the error 2-norm went from {norms[0]:.4g} to "
+            f"{norms[-1]:.4g}")
+    from optilc.studies import Thresholds
+    from optilc.studies.review_signals import stall_point
+
+    at = stall_point(norms, Thresholds().stall_ratio)
+    if at is not None and norms[0] > 0:
+        line += f", no longer falling from trial {at} at {norms[-1] / norms[0]:.3g} of trial 0"
+    return line + "."
 
 
 def _timings(design, robot) -> list:

@@ -31,7 +31,7 @@ def review_section(review) -> dict:
     counts = {s: sum(f.severity == s for f in review.findings) for s in ("fail", "warn", "pass")}
     paragraphs = [
         f"Verdict: {review.verdict} ({counts['fail']} failed, {counts['warn']} warned, {counts['pass']} passed). "
-        "The review reads the certificate, the simulated trials and the zeros of the design map; it runs "
+        "The review reads the certificate, the trials and the zeros of the design map; it runs "
         "nothing. The checks and their thresholds are documented in docs/review.md."]
     return section("review", "Design review", paragraphs=paragraphs, tables=[
         {"caption": "Findings (worst first)", "columns": ["severity", "check", "model", "value", "threshold",
