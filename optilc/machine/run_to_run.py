@@ -136,7 +136,6 @@ def _step(artifact, log, trial_path: Path, next_file: Path, *, force: bool) -> L
     repeated = log.find(trial.sha256)
     if repeated is not None:
         return _repeated(repeated, last, trial_path, next_file, artifact, trial.t[0])
-    _check_out(next_file, last, force=force)
     learner = Learner.from_artifact(artifact, issued=None if last is None else last.u_next)
     u_fb = trial.signal("u_fb")
     if u_fb is None and needs_feedback_input(learner.law):
@@ -144,6 +143,7 @@ def _step(artifact, log, trial_path: Path, next_file: Path, *, force: bool) -> L
                         f"measured u_fb ({', '.join(artifact.meta['channels']['feedback_columns'])})",
                         path=str(trial_path))
     u_ff = np.asarray(trial.signal("u_ff"), dtype=float)
+    _check_out(next_file, last, u_ff, force=force)
     if last is not None:
         _check_order(log, u_ff, learner, trial_path)
     step = learner.step(Measured(y=np.asarray(trial.signal("y")), u_ff=u_ff, u_fb=u_fb))
@@ -215,16 +215,33 @@ def _check_order(log, u_ff: np.ndarray, learner, trial_path: Path) -> None:
         raise
 
 
-def _check_out(next_file: Path, last, *, force: bool) -> None:
-    """NEXT.csv may replace only the previous step's output (or anything, with --force)."""
+def _check_out(next_file: Path, last, applied: np.ndarray, *, force: bool) -> None:
+    """NEXT.csv may replace the previous step's output, or the file the trial played (or anything, with --force)."""
     if force or not next_file.exists():
         return
     if next_file.is_dir():
         raise SpecError(f"expected a file name for the next input, got the directory {next_file}", path="--out")
     if last is not None and _sha256(next_file) == last.next_sha256:
         return
-    raise SpecError(f"{next_file} exists and is not the input this law issued last; not overwritten (use --force, "
-                    "or --out to choose another file)", path="--out")
+    if _holds_input(next_file, applied):  # e.g. the first trial's zeros, written by hand, then played
+        return
+    raise SpecError(f"{next_file} exists and is neither the input this law issued last nor the one this trial "
+                    "applied; not overwritten (use --force, or --out to choose another file)", path="--out")
+
+
+def _holds_input(path: Path, applied: np.ndarray) -> bool:
+    """Whether ``path`` is a feed-forward file (``t``, ``u_ff``..) equal to ``applied`` (relative 1e-6)."""
+    from optilc.machine.learner import APPLIED_TOLERANCE
+    from optilc.machine.trial_files import read_trial
+
+    try:
+        played = np.asarray(read_trial(path, required=("u_ff",), optional=()).signal("u_ff"))
+    except SpecError:
+        return False
+    if played.shape != applied.shape:
+        return False
+    scale = max(float(np.max(np.abs(applied))), 1e-300)
+    return bool(np.max(np.abs(played - applied)) <= APPLIED_TOLERANCE * scale)
 
 
 def _next_text(artifact, t, u_next: np.ndarray) -> str:
