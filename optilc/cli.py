@@ -38,6 +38,7 @@ HELP_EPILOG = """examples:
   optilc status DIR/law                              the learning curve of the measured trials
   optilc report DIR/law                              the report of the measured trials
   optilc export DIR/law --c OUT/                     C code of the law's update
+  optilc identify TRIAL.csv --out plant.yaml         a design model from one recorded trial
 
 exit codes:
   0    success (the verdict line says accept, warn or reject)
@@ -83,6 +84,15 @@ def _parser() -> argparse.ArgumentParser:
     measured.add_argument("law_dir", metavar="LAW_DIR")
     measured.add_argument("--out", metavar="DIR", help="output directory (default LAW_DIR/report/)")
     measured.add_argument("--force", action="store_true", help="replace an existing report in DIR")
+    identify = commands.add_parser("identify", help="delay and Markov parameters from one recorded trial: a "
+                                   "plant section {kind: markov} for a spec")
+    identify.add_argument("trial", metavar="TRIAL.csv", help="t, y (or y1, ...), and u (plant input) or u_ff")
+    identify.add_argument("--parameters", metavar="K", type=int, default=None,
+                          help="number of Markov parameters (default min(N / (4 inputs), 200))")
+    identify.add_argument("--out", metavar="PLANT.yaml", help="write the plant section here (default: stdout)")
+    identify.add_argument("--csv", metavar="MARKOV.csv", help="also write the parameters as a CSV file beside "
+                          "--out, which the section then names (for MIMO or long models)")
+    identify.add_argument("--force", action="store_true", help="replace existing --out / --csv files")
     export = commands.add_parser("export", help="C code of the law's update step (CasADi's code generator)")
     export.add_argument("law_dir", metavar="LAW_DIR")
     export.add_argument("--c", metavar="OUT", required=True, dest="c_dir", help="folder for the .c and .h files")
@@ -192,7 +202,38 @@ def _measured_report(args) -> int:
     return EXIT_OK
 
 
-_MACHINE_COMMANDS = {"learn": _learn, "status": _status, "export": _export, "report": _measured_report}
+def _identify(args) -> int:
+    from optilc.machine.identify import identify
+    from optilc.machine.trial_files import write_text_atomic
+
+    identified = identify(args.trial, parameters=args.parameters)
+    if args.out is None:
+        if args.csv:
+            raise SpecError("--csv writes the parameters beside the plant section: give --out PLANT.yaml too",
+                            path="--csv")
+        print(identified.yaml_text(), end="")
+        _say(f"optilc: {identified.summary()}")
+        return EXIT_OK
+    out = Path(args.out)
+    targets = [out] + ([out.parent / args.csv] if args.csv else [])
+    for target in targets:
+        if target.exists() and not args.force:
+            raise SpecError(f"{target} exists; not overwritten (use --force)", path="--out")
+    if args.csv:
+        write_text_atomic(targets[1], identified.csv_text())
+        text = "\n".join([*identified.comments(), _plant_yaml(identified.plant_section(csv=args.csv))]) + "\n"
+    else:
+        text = identified.yaml_text()
+    write_text_atomic(out, text)
+    _say(f"optilc: {identified.summary()}; wrote {', '.join(str(t) for t in targets)} (use it as the spec's plant:)")
+    return EXIT_OK
+
+
+def _plant_yaml(section: dict) -> str:
+    return "\n".join(f"{key}: {value}" for key, value in section.items())
+
+
+_MACHINE_COMMANDS = {"identify": _identify, "learn": _learn, "status": _status, "export": _export, "report": _measured_report}
 
 
 def _route_warnings(*, quiet: bool) -> None:

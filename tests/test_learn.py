@@ -21,7 +21,7 @@ import pytest
 from optilc import cli
 from optilc.errors import SpecError
 from optilc.machine import learn_step, load_law, status_text, write_measured_report
-from optilc.machine.artifact import signals_csv_text
+from optilc.machine.trial_files import signals_csv_text
 
 ROOT = Path(__file__).resolve().parent.parent
 OPTILC = str(Path(sys.executable).parent / "optilc")
@@ -240,3 +240,27 @@ def test_the_staged_file_of_a_killed_step_is_removed_by_the_next_step(law_dir, t
     learn_step(law_dir, simulated_trial(artifact, 0, tmp_path), out=tmp_path / "next.csv")
     assert not litter.exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".next.csv")]
+
+
+def test_identify_writes_a_plant_section_a_spec_designs_with(tmp_path, capsys):
+    """optilc identify on the shipped identification trial: the section (inline, or naming its CSV) builds a design."""
+    from optilc import design, spec
+
+    trial = ROOT / "designs" / "identified_markov_trial.csv"
+    assert cli.main(["identify", str(trial)]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.startswith("# Design model identified by optilc identify") and "kind: markov" in captured.out
+    assert "identified the plant u -> y" in captured.err and "delay 1" in captured.err
+    for extra in ([], ["--csv", "plant.csv"]):
+        out = tmp_path / ("with_csv" if extra else "inline") / "plant.yaml"
+        out.parent.mkdir()
+        assert cli.main(["identify", str(trial), "--out", str(out), *extra]) == 0
+        section = "\n".join("  " + line for line in out.read_text().splitlines() if not line.startswith("#"))
+        text = (f"name: identified\nplant:\n{section}\ntask: {{samples: 100, reference: 'sin(2*t)'}}\n"
+                "learning: {law: p_type, eta: 1.0}\nverify: {trials: 2}\n")
+        (out.parent / "spec.yaml").write_text(text)
+        built = design.build(spec.load(out.parent / "spec.yaml"))
+        assert built.loop.plant.description.startswith("FIR model of")
+    assert cli.main(["identify", str(trial), "--out", str(out)]) == 2  # exists: not overwritten
+    assert "exists; not overwritten (use --force)" in capsys.readouterr().err
+    assert cli.main(["identify", str(trial), "--csv", "x.csv"]) == 2

@@ -157,7 +157,8 @@ def test_the_report_of_measured_trials_reads_in_a_browser(chromium_executable, b
     import subprocess
     import sys
 
-    from optilc.machine.artifact import load_law, signals_csv_text
+    from optilc.machine.artifact import load_law
+    from optilc.machine.trial_files import signals_csv_text
 
     law = tmp_path / "law"
     shutil.copytree(shipped_reports["example_5_1"] / "law", law)

@@ -33,8 +33,9 @@ import numpy as np
 
 from optilc._version import __version__
 from optilc.errors import SpecError
+from optilc.machine.trial_files import column_names, signals_csv_text
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "LawArtifact", "assumed_delay", "column_names", "law_files", "load_law", "signals_csv_text"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "LawArtifact", "assumed_delay", "law_files", "load_law", "npz_bytes"]
 
 FORMAT = "optilc-law"
 FORMAT_VERSION = 1
@@ -46,24 +47,6 @@ MAX_ARTIFACT_BYTES = 2 * 2 ** 30
 _Q_APPLIED = ("zero phase: the causal Butterworth filter run backward over the window, then forward, "
               "each pass from zero initial conditions (lifted T T'); the sections are "
               "scipy.signal.butter(order, cutoff, output='sos')")
-
-
-def column_names(base: str, channels: int) -> list[str]:
-    """CSV column names of a signal: ``["y"]`` for one channel, ``["y1", "y2", ...]`` for several."""
-    return [base] if channels == 1 else [f"{base}{i + 1}" for i in range(channels)]
-
-
-def signals_csv_text(t: np.ndarray, signals: dict[str, np.ndarray]) -> str:
-    """CSV text with a header: ``t``, then every signal's columns; floats written to round-trip exactly."""
-    columns = [np.asarray(t, dtype=float)[:, None]]
-    header = ["t"]
-    for base, values in signals.items():
-        values = np.asarray(values, dtype=float).reshape(len(t), -1)
-        header += column_names(base, values.shape[1])
-        columns.append(values)
-    table = np.hstack(columns)
-    lines = [",".join(header)] + [",".join(repr(float(x)) for x in row) for row in table]
-    return "\n".join(lines) + "\n"
 
 
 def _learn_support(law) -> str | None:

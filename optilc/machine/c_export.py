@@ -33,6 +33,7 @@ import casadi as ca
 from optilc._version import __version__
 from optilc.errors import SpecError
 from optilc.machine.c_update import Buffer, ExportUnsupported, UpdateFunction, exportable, update_function
+from optilc.machine.trial_files import write_text_atomic
 
 __all__ = ["CExport", "ExportUnsupported", "export_law_c", "export_update_c", "exportable"]
 
@@ -122,8 +123,8 @@ def export_update_c(law, workspace, out_dir, *, name: str = "optilc_update",
     out.mkdir(parents=True, exist_ok=True)
     header = out / f"{name}.h"
     source = out / f"{name}.c"
-    _write_atomic(header, _header_text(update, name, generated_h))
-    _write_atomic(source, _source_text(update, name, generated_c))
+    write_text_atomic(header, _header_text(update, name, generated_h))
+    write_text_atomic(source, _source_text(update, name, generated_c))
     return CExport(source=source, header=header, function=name, buffers=update.buffers, law=update.law,
                    parameters=update.parameters, samples=update.samples, delay=update.delay, window=update.window,
                    nu=update.nu, ny=update.ny, iw_size=_work_size(generated_h, name, "IW"),
@@ -153,31 +154,6 @@ def _work_size(generated_h: str, name: str, kind: str) -> int:
         raise RuntimeError(f"CasADi's generated header has no {name}_casadi_SZ_{kind}: a CasADi version whose "
                            "code generator optilc does not know")
     return max(1, int(found.group(1)))
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to a temporary file beside ``path``, then rename it over ``path``.
-
-    The file gets the permissions a plain ``open`` would give (0666 less the umask), not the
-    temporary file's 0600.
-    """
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8") as stream:
-            stream.write(text)
-            stream.flush()
-            os.fchmod(stream.fileno(), 0o666 & ~_umask())
-            os.fsync(stream.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
 
 
 # -- text of the files ------------------------------------------------------------------------

@@ -24,8 +24,6 @@ different, and writes NEXT.csv from the log (nothing is computed twice).
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -104,6 +102,7 @@ def learn_step(law_dir, trial_path, *, out=None, force: bool = False) -> LearnOu
         exists and is not the previous step's output (without ``force``). Nothing is written.
     """
     from optilc.machine.artifact import load_law
+    from optilc.machine.trial_files import publish
     from optilc.machine.trial_log import LOG_NAME, TrialLog
 
     artifact = load_law(law_dir)
@@ -118,9 +117,8 @@ def learn_step(law_dir, trial_path, *, out=None, force: bool = False) -> LearnOu
         with log.step():
             outcome, staged = _step(artifact, log, Path(trial_path), next_file, force=force)
         # Committed: only now does the next input appear under its name.
-        os.replace(staged, outcome.next_file)
+        publish(staged, outcome.next_file)
         staged = None
-        _sync_folder(outcome.next_file.parent)
         return outcome
     finally:
         log.close()
@@ -165,7 +163,7 @@ def _step(artifact, log, trial_path: Path, next_file: Path, *, force: bool) -> L
 def _read(artifact, trial_path: Path):
     from optilc.machine.trial_files import read_trial
 
-    trial = read_trial(trial_path, required=("y", "u_ff"), optional=("u_fb",))
+    trial = read_trial(trial_path, required=("y", "u_ff"), optional=("u_fb", "u"))  # u: recorded, not used
     name = str(trial_path)
     channels = artifact.meta["channels"]
     for base, expected in (("y", channels["outputs"]), ("u_ff", channels["learned"])):
@@ -245,7 +243,7 @@ def _holds_input(path: Path, applied: np.ndarray) -> bool:
 
 
 def _next_text(artifact, t, u_next: np.ndarray) -> str:
-    from optilc.machine.artifact import signals_csv_text
+    from optilc.machine.trial_files import signals_csv_text
 
     return signals_csv_text(np.asarray(t, dtype=float), {"u_ff": u_next})
 
@@ -265,31 +263,9 @@ def _clean_staged(target: Path) -> None:
 
 def _stage(target: Path, text: str) -> Path:
     """``text`` in a synced temporary file beside ``target`` (moved into place after the commit)."""
-    folder = target.parent
-    if not folder.is_dir():
+    from optilc.machine.trial_files import stage_text
+
+    if not target.parent.is_dir():
         raise SpecError(f"cannot write {target}: its folder does not exist", path="--out")
     _clean_staged(target)
-    descriptor, name = tempfile.mkstemp(prefix=f".{target.name}.optilc-{os.getpid()}-", suffix=".tmp", dir=folder)
-    with os.fdopen(descriptor, "w", encoding="utf-8", newline="\n") as handle:
-        handle.write(text)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.chmod(name, 0o666 & ~_umask())
-    return Path(name)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _sync_folder(folder: Path) -> None:
-    try:
-        descriptor = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(descriptor)
-    finally:
-        os.close(descriptor)
+    return stage_text(target, text)

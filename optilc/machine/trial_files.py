@@ -46,7 +46,7 @@ from optilc.design.input_files import MAX_BYTES, iter_csv_rows, read_regular_tex
 from optilc.errors import DimensionError, NumericalFailure, SpecError
 
 __all__ = ["DEFAULT_OPTIONAL", "DEFAULT_REQUIRED", "MIN_ROWS", "TrialFile", "TrialFileError", "column_names",
-           "read_trial", "write_signals_csv"]
+           "publish", "read_trial", "signals_csv_text", "stage_text", "write_signals_csv", "write_text_atomic"]
 
 #: Signals a trial file must have by default: the measured output and the feed-forward applied.
 DEFAULT_REQUIRED = ("y", "u_ff")
@@ -292,6 +292,20 @@ def _check_times(t: np.ndarray, *, name: str) -> None:
 # Writing
 # ---------------------------------------------------------------------------------------------
 
+def signals_csv_text(t, signals: dict) -> str:
+    """The text :func:`write_signals_csv` writes: a header, then one row per sample, ``repr`` floats.
+
+    Raises
+    ------
+    DimensionError, NumericalFailure, ValueError
+        As :func:`write_signals_csv`.
+    """
+    table, header = _table(t, signals)
+    lines = [",".join(header)]
+    lines.extend(",".join(map(repr, row)) for row in table.tolist())
+    return "\n".join(lines) + "\n"
+
+
 def write_signals_csv(path, t, signals: dict) -> Path:
     """Write ``t`` and the signals as a trial-layout CSV file, atomically (a reader never sees half a file).
 
@@ -320,34 +334,49 @@ def write_signals_csv(path, t, signals: dict) -> Path:
         A signal name that cannot be a column base name.
     OSError
         The folder is missing or not writable.
+    """
+    return write_text_atomic(path, signals_csv_text(t, signals))
 
-    Notes
-    -----
-    The text goes to a temporary file in the target's folder (so the rename stays on one file
-    system), which is flushed and ``fsync``-ed before ``os.replace`` puts it in place; the folder
-    is synced after the rename. The file gets the permissions a new file would (0666 less the
-    umask), not the temporary file's 0600.
+
+def stage_text(path, text: str) -> Path:
+    """``text`` in a synced temporary file beside ``path`` (``.<name>.optilc-<pid>-*.tmp``), for :func:`publish`.
+
+    The file gets the permissions a new file would (0666 less the umask), not a temporary
+    file's 0600. It lives in the target's folder, so the rename stays on one file system.
     """
     target = Path(path)
-    table, header = _table(t, signals)
-    lines = [",".join(header)]
-    lines.extend(",".join(map(repr, row)) for row in table.tolist())
-    text = "\n".join(lines) + "\n"
-    folder = target.parent
-    descriptor, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    descriptor, temporary = tempfile.mkstemp(prefix=f".{target.name}.optilc-{os.getpid()}-", suffix=".tmp",
+                                             dir=target.parent)
     try:
         with os.fdopen(descriptor, "w", encoding="utf-8", newline="\n") as handle:
             handle.write(text)
             handle.flush()
             os.fchmod(handle.fileno(), 0o666 & ~_umask())
             os.fsync(handle.fileno())
-        os.replace(temporary, target)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(temporary)
         raise
-    _sync_folder(folder)
+    return Path(temporary)
+
+
+def publish(staged: Path, path) -> Path:
+    """Rename a staged file over ``path`` (atomic) and sync the folder, so the rename survives a power cut."""
+    target = Path(path)
+    os.replace(staged, target)
+    _sync_folder(target.parent)
     return target
+
+
+def write_text_atomic(path, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically: :func:`stage_text`, then :func:`publish` (nothing left on failure)."""
+    staged = stage_text(path, text)
+    try:
+        return publish(staged, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(staged)
+        raise
 
 
 def _table(t, signals: dict) -> tuple[np.ndarray, list[str]]:
