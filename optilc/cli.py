@@ -97,6 +97,7 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("law_dir", metavar="LAW_DIR")
     export.add_argument("--c", metavar="OUT", required=True, dest="c_dir", help="folder for the .c and .h files")
     export.add_argument("--name", default="optilc_update", help="C function name (default optilc_update)")
+    export.add_argument("--force", action="store_true", help="replace existing NAME.c / NAME.h in OUT")
     for command in (design, validate):
         command.add_argument("--allow-dir", metavar="DIR", action="append", default=[],
                              help="a folder besides the spec's own that its CSV files may come from (repeatable)")
@@ -166,7 +167,10 @@ def _run(args) -> int:
     if args.command == "schema":
         return _schema()
     if args.command in _MACHINE_COMMANDS:
-        return _MACHINE_COMMANDS[args.command](args)
+        try:
+            return _MACHINE_COMMANDS[args.command](args)
+        except OSError as error:  # a folder not writable, a file vanished: one line, like a bad input
+            raise SpecError(f"{error.filename or 'a file'}: {error.strerror or error}") from None
     return _design(args)
 
 
@@ -188,6 +192,10 @@ def _status(args) -> int:
 def _export(args) -> int:
     from optilc import machine
 
+    existing = [Path(args.c_dir) / f"{args.name}{suffix}" for suffix in (".c", ".h")]
+    if any(path.exists() for path in existing) and not args.force:
+        raise SpecError(f"{args.c_dir} already holds {args.name}.c / {args.name}.h; not overwritten (use --force)",
+                        path="--c")
     exported = machine.export_law_c(args.law_dir, args.c_dir, name=args.name)
     _say(f"optilc: wrote {exported.source} and {exported.header}: the {exported.law} update of "
          f"{exported.samples} samples (delay {exported.delay}) as {exported.function}() (docs/c_export.md)")
@@ -221,16 +229,9 @@ def _identify(args) -> int:
             raise SpecError(f"{target} exists; not overwritten (use --force)", path="--out")
     if args.csv:
         write_text_atomic(targets[1], identified.csv_text())
-        text = "\n".join([*identified.comments(), _plant_yaml(identified.plant_section(csv=args.csv))]) + "\n"
-    else:
-        text = identified.yaml_text()
-    write_text_atomic(out, text)
+    write_text_atomic(out, identified.yaml_text(csv=args.csv))
     _say(f"optilc: {identified.summary()}; wrote {', '.join(str(t) for t in targets)} (use it as the spec's plant:)")
     return EXIT_OK
-
-
-def _plant_yaml(section: dict) -> str:
-    return "\n".join(f"{key}: {value}" for key, value in section.items())
 
 
 _MACHINE_COMMANDS = {"identify": _identify, "learn": _learn, "status": _status, "export": _export, "report": _measured_report}

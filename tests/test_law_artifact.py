@@ -125,3 +125,33 @@ def test_the_learner_refuses_an_input_other_than_the_one_it_issued(shipped_repor
     learner.next(Measured(y=y, u_ff=issued * (1 + 1e-8)))  # a machine's rounding passes
     with pytest.raises(Exception, match=r"expected 60 samples x 1 channel\(s\)"):
         learner.next(Measured(y=y[:-1], u_ff=issued))
+
+
+def test_a_hostile_npz_or_law_json_is_refused_before_anything_is_allocated(shipped_reports, tmp_path):
+    """law.npz members are checked from their .npy header; law.json's keys and types up front."""
+    import io
+
+    folder = _artifact_copy(shipped_reports, tmp_path)
+    good = dict(np.load(folder / "law.npz", allow_pickle=False))
+    # A member whose header claims 10^12 doubles but holds a few bytes (a tiny file asking for 8 TB).
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False, "shape": (10 ** 12,)})
+    with zipfile.ZipFile(folder / "law.npz", "w") as archive:
+        archive.writestr("reference.npy", header.getvalue() + b"\0" * 64)
+    with pytest.raises(SpecError, match=r"reference.npy: its header claims 8000000000000 bytes, the member holds"):
+        load_law(folder)
+    (folder / "law.npz").write_bytes(npz_bytes({**good, "text": np.array(["a", "b"])}))
+    with pytest.raises(SpecError, match="text.npy: expected an array of numbers, got dtype <U1"):
+        load_law(folder)
+    (folder / "law.npz").write_bytes(npz_bytes(good))
+    meta = json.loads((folder / "law.json").read_text())
+    (folder / "law.json").write_text(json.dumps({key: value for key, value in meta.items() if key != "channels"}))
+    with pytest.raises(SpecError, match="channels: expected an object, got None"):
+        load_law(folder)
+    (folder / "law.json").write_text(json.dumps({**meta, "law": {"class": "PType", "fields": {"eta": "abc",
+                                                                                             "delay": None}}}))
+    with pytest.raises(SpecError, match=r"law.json: law: not a valid stored law \(ValueError"):
+        Learner.from_artifact(folder)
+    (folder / "law.json").write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(SpecError, match="not a readable law.json|expected a JSON object"):
+        load_law(folder)

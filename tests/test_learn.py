@@ -219,7 +219,7 @@ def test_the_report_of_measured_trials_has_the_review_and_both_runs(law_dir, tmp
     assert summary["review"]["verdict"] in ("accept", "warn", "reject")
     html = (law_dir / "report" / "report.html").read_text()
     assert "machine (measured)" in html and 'id="verdict"' in html
-    assert "optilc report of measured trials: example-5-1" in html and "On the machine, over 3 measured trials" in html
+    assert "optilc report of measured trials: example-5-1" in html and "On the machine, in 4 measured trials the error 2-norm went from" in html
     with pytest.raises(SpecError, match="already holds"):
         write_measured_report(law_dir)
     write_measured_report(law_dir, force=True)
@@ -264,3 +264,60 @@ def test_identify_writes_a_plant_section_a_spec_designs_with(tmp_path, capsys):
     assert cli.main(["identify", str(trial), "--out", str(out)]) == 2  # exists: not overwritten
     assert "exists; not overwritten (use --force)" in capsys.readouterr().err
     assert cli.main(["identify", str(trial), "--csv", "x.csv"]) == 2
+
+
+def test_a_new_design_never_replaces_a_law_a_machine_learned_with(law_dir, tmp_path):
+    """`optilc design --force` into a folder whose law/ holds a trial log is refused: no measured trial is lost."""
+    artifact = load_law(law_dir)
+    learn_step(law_dir, simulated_trial(artifact, 0, tmp_path), out=tmp_path / "next.csv")
+    before = (law_dir / "trials.sqlite").read_bytes()
+    made = subprocess.run([OPTILC, "design", str(ROOT / "designs" / "example_5_1.yaml"), "--out", str(law_dir.parent),
+                           "--force", "--quiet"], capture_output=True, text=True, timeout=300)
+    assert made.returncode == 2 and "holds the trial log of a machine" in made.stderr, made.stderr
+    assert (law_dir / "trials.sqlite").read_bytes() == before
+
+
+def test_a_refused_first_trial_leaves_no_log_and_epoch_time_stamps_pass(law_dir, tmp_path):
+    artifact = load_law(law_dir)
+    signals = {"y": artifact.reference[:-1], "u_ff": artifact.arrays["trials.u_ff"][0][:-1]}
+    with pytest.raises(SpecError, match="expected 60 samples"):
+        learn_step(law_dir, simulated_trial(artifact, 0, tmp_path, columns=signals), out=tmp_path / "next.csv")
+    assert not list(law_dir.glob("trials.sqlite*"))
+    outcome = learn_step(law_dir, simulated_trial(artifact, 0, tmp_path, t0=1.7e9), out=tmp_path / "next.csv")
+    assert outcome.trial == 0
+    # A 1 ms grid on a clock in seconds since 1970: the stamps round to ~2e-7 s, 200x the 1e-9 s of 1e-6 dt.
+    from optilc.machine.run_to_run import grid_deviation
+
+    stamps = 1.7e9 + 1e-3 * np.arange(10_000)
+    deviation, allowed, _ = grid_deviation(stamps, 1e-3)
+    assert 1e-9 < deviation <= allowed
+    late = stamps.copy()
+    late[500] += 1e-5  # a sample 10 us late is refused
+    deviation, allowed, sample = grid_deviation(late, 1e-3)
+    assert deviation > allowed and sample == 500
+
+
+def test_a_trial_after_an_interrupted_step_says_how_to_resume(law_dir, tmp_path, monkeypatch):
+    import os
+
+    artifact = load_law(law_dir)
+    out = tmp_path / "next.csv"
+    learn_step(law_dir, simulated_trial(artifact, 0, tmp_path), out=out)
+    real_replace = os.replace
+    monkeypatch.setattr(os, "replace", lambda *a: (_ for _ in ()).throw(KeyboardInterrupt))
+    with pytest.raises(KeyboardInterrupt):
+        learn_step(law_dir, simulated_trial(artifact, 1, tmp_path), out=out)  # committed, NEXT.csv not moved
+    monkeypatch.setattr(os, "replace", real_replace)
+    # The machine played the stale NEXT.csv (trial 1's input) again: refused, with the way out.
+    stale = simulated_trial(artifact, 1, tmp_path, name="stale.csv", columns={
+        "y": artifact.reference - artifact.arrays["trials.e_measured"][1] + 1e-3, "u_ff": artifact.arrays["trials.u_ff"][1]})
+    with pytest.raises(SpecError, match=r"does not hold the last issued input .* run that step again \(optilc learn "
+                                        r"\.\.\. --trial .*trial1.csv\)"):
+        learn_step(law_dir, stale, out=out)
+
+
+def test_export_keeps_existing_c_files_without_force(law_dir, tmp_path, capsys):
+    assert cli.main(["export", str(law_dir), "--c", str(tmp_path / "c")]) == 0
+    assert cli.main(["export", str(law_dir), "--c", str(tmp_path / "c")]) == 2
+    assert "not overwritten (use --force)" in capsys.readouterr().err
+    assert cli.main(["export", str(law_dir), "--c", str(tmp_path / "c"), "--force"]) == 0

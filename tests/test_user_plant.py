@@ -50,6 +50,23 @@ def test_a_callable_returning_the_wrong_shape_or_non_finite_values_is_refused(ex
         y[30:] = np.inf
         return y
 
-    with pytest.raises(NumericalFailure, match="trial 0 on the actual plant: the simulated output y is not finite "
+    with pytest.raises(NumericalFailure, match="trial 0: the plant callable returned output y that is not finite "
                                                "from sample 30"):
         optilc.run(example_loop, law, reference=REFERENCE, trials=2, actual=diverging)
+    with pytest.raises(optilc.SpecError, match="runs its own disturbances and noise: pass disturbances=None"):
+        optilc.run(example_loop, law, reference=REFERENCE, trials=2, actual=diverging,
+                   disturbances=optilc.Disturbances(noise_std=0.1))
+
+
+def test_a_callable_plant_is_given_the_update_limited_by_the_actuator(example_plant, example_feedback):
+    loop = optilc.TwoDofLoop(plant=example_plant, feedback=example_feedback,
+                             actuator=optilc.Actuator(upper=np.array([0.3])))
+    played = []
+
+    def machine(u_ff):
+        played.append(u_ff)
+        return loop.simulate(u_ff, REFERENCE).y
+
+    optilc.run(loop, optilc.PType(eta=9.2), reference=REFERENCE, trials=3, actual=machine)
+    assert max(float(np.max(u)) for u in played) <= 0.3
+    assert max(float(np.max(u)) for u in played) == 0.3  # the limit was reached (the update asks for more)

@@ -41,8 +41,6 @@ FORMAT = "optilc-law"
 FORMAT_VERSION = 1
 #: The folder of a design's output directory that holds the artifact.
 LAW_FOLDER = "law"
-#: Largest law.json / law.npz read (a 1500-sample lifted matrix is 18 MB; trials of 10^5 samples more).
-MAX_ARTIFACT_BYTES = 2 * 2 ** 30
 
 _Q_APPLIED = ("zero phase: the causal Butterworth filter run backward over the window, then forward, "
               "each pass from zero initial conditions (lifted T T'); the sections are "
@@ -231,13 +229,20 @@ class LawArtifact:
         learn = self.meta.get("learn") or {}
         return None if learn.get("supported") else str(learn.get("reason") or "the artifact does not say why")
 
+    @property
+    def law_sha256(self) -> str:
+        """SHA-256 of ``law.json`` as it is on disk (the trial log is tied to it)."""
+        import hashlib
+
+        return hashlib.sha256((self.folder / "law.json").read_bytes()).hexdigest()
+
     @cached_property
     def law(self):
         """The law, rebuilt by its own class from the stored fields."""
         from optilc.machine.law_codec import decode_law
 
         self._require_learnable()
-        return decode_law(self.meta["law"], self.arrays)
+        return self._decoded("law", lambda: decode_law(self.meta["law"], self.arrays))
 
     @cached_property
     def loop(self):
@@ -245,7 +250,19 @@ class LawArtifact:
         from optilc.machine.design_model import decode_loop
 
         self._require_learnable()
-        return decode_loop(self.meta["design_model"], self.arrays)
+        return self._decoded("design_model", lambda: decode_loop(self.meta["design_model"], self.arrays))
+
+    def _decoded(self, key: str, decode):
+        """Run a decoder; what a malformed file makes it raise becomes a SpecError naming the key."""
+        if not isinstance(self.meta.get(key), dict):
+            raise SpecError(f"{self.folder / 'law.json'}: {key}: expected an object, got {type(self.meta.get(key)).__name__}")
+        try:
+            return decode()
+        except SpecError:
+            raise
+        except (ValueError, TypeError, KeyError, IndexError, AttributeError, RecursionError, MemoryError) as error:
+            raise SpecError(f"{self.folder / 'law.json'}: {key}: not a valid stored {key.replace('_', ' ')} "
+                            f"({type(error).__name__}: {str(error)[:120]})") from None
 
     def problem(self):
         """The :class:`~optilc.simulation.problem.LearningProblem` the law is initialised on."""
@@ -255,7 +272,7 @@ class LawArtifact:
 
     def workspace(self, problem=None):
         """``law.init(problem)``: what the law precomputes, as in the design's simulation."""
-        return self.law.init(self.problem() if problem is None else problem)
+        return self._decoded("law", lambda: self.law.init(self.problem() if problem is None else problem))
 
     def simulated_u_ff(self) -> np.ndarray:
         """(trials+1, N, channels) the feed-forward of every simulated trial on the design model."""
@@ -268,18 +285,22 @@ class LawArtifact:
 
 
 def load_law(folder: str | Path) -> LawArtifact:
-    """Read a law artifact (``DIR/law/``, or ``DIR`` holding ``law/``).
+    """Read a law artifact (``DIR/law/``, or ``DIR`` holding ``law/``), as untrusted input.
 
     Raises
     ------
     SpecError
         The folder holds no artifact, a file is not a regular file or too large, ``law.json`` is
-        not this format or was written by a newer format version, or ``law.npz`` is unreadable.
+        not this format, was written by a newer format version or lacks the format's keys, or
+        ``law.npz`` is unreadable or holds something that is not an array of numbers
+        (:mod:`optilc.machine.artifact_files`).
     """
+    from optilc.machine.artifact_files import check_meta, read_json, read_npz
+
     folder = Path(folder)
     if not (folder / "law.json").exists() and (folder / LAW_FOLDER / "law.json").exists():
         folder = folder / LAW_FOLDER
-    meta = _read_json(folder / "law.json")
+    meta = read_json(folder / "law.json")
     if meta.get("format") != FORMAT:
         raise SpecError(f"{folder / 'law.json'}: expected a law artifact (format {FORMAT!r}), got "
                         f"{str(meta.get('format'))[:40]!r}")
@@ -287,40 +308,6 @@ def load_law(folder: str | Path) -> LawArtifact:
     if not isinstance(version, int) or not 1 <= version <= FORMAT_VERSION:
         raise SpecError(f"{folder / 'law.json'}: expected format version 1 to {FORMAT_VERSION}, got {version!r} "
                         "(written by a newer optilc? install that version)")
-    return LawArtifact(folder=folder, meta=meta, arrays=_read_npz(folder / "law.npz"))
-
-
-def _regular(path: Path) -> int:
-    import stat
-
-    try:
-        status = path.stat()
-    except FileNotFoundError:
-        raise SpecError(f"{path}: no such file (expected a law artifact written by optilc design: "
-                        "DIR/law/law.json and law.npz)") from None
-    if not stat.S_ISREG(status.st_mode):
-        raise SpecError(f"{path}: expected a regular file")
-    if status.st_size > MAX_ARTIFACT_BYTES:
-        raise SpecError(f"{path}: larger than {MAX_ARTIFACT_BYTES // 2 ** 20} MiB; not read")
-    return status.st_size
-
-
-def _read_json(path: Path) -> dict:
-    _regular(path)
-    try:
-        value = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise SpecError(f"{path}: not a readable law.json ({type(error).__name__} at position "
-                        f"{getattr(error, 'pos', '?')})") from None
-    if not isinstance(value, dict):
-        raise SpecError(f"{path}: expected a JSON object")
-    return value
-
-
-def _read_npz(path: Path) -> dict[str, np.ndarray]:
-    _regular(path)
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            return {name: archive[name] for name in archive.files}
-    except (OSError, ValueError, zipfile.BadZipFile) as error:
-        raise SpecError(f"{path}: not a readable law.npz ({type(error).__name__})") from None
+    arrays = read_npz(folder / "law.npz")
+    check_meta(meta, arrays, folder / "law.json")
+    return LawArtifact(folder=folder, meta=meta, arrays=arrays)

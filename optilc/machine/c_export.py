@@ -309,7 +309,8 @@ def export_law_c(law_dir, out_dir, *, name: str = "optilc_update") -> CExport:
     """``optilc export LAW_DIR --c OUT/``: C code of the update of a law artifact's law.
 
     The law and its workspace are the artifact's (:func:`optilc.machine.load_law`, then
-    ``law.init`` on the stored design loop), so the C computes the update ``optilc learn`` runs.
+    ``law.init`` on the stored design loop), so the C computes the law update ``optilc learn`` runs
+    (before the actuator limits, which ``optilc learn`` applies to what it issues and the C does not).
 
     Raises
     ------
@@ -328,5 +329,5 @@ def export_law_c(law_dir, out_dir, *, name: str = "optilc_update") -> CExport:
     if reason is not None:
         raise ExportUnsupported(reason, law=kind)
     problem = artifact.problem()
-    return export_update_c(artifact.law, artifact.law.init(problem), out_dir, name=name,
+    return export_update_c(artifact.law, artifact.workspace(problem), out_dir, name=name,
                            channels=(problem.nu, problem.ny))

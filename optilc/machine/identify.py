@@ -187,15 +187,21 @@ class IdentifiedPlant:
                   f"Regressor condition number: {e.condition_number:.3g}."]
         return [f"# {line}" for line in lines]
 
-    def yaml_text(self) -> str:
+    def yaml_text(self, *, csv: str | None = None) -> str:
         """The plant section as a YAML document, with :meth:`comments` saying where it came from.
 
         Numbers are written so that they read back as the same floats (shortest round-trip text,
-        with a decimal point so every YAML 1.1 reader takes them for numbers).
+        with a decimal point so every YAML 1.1 reader takes them for numbers). With ``csv`` the
+        section names that file (written by :meth:`csv_text`) instead of listing the parameters.
         """
-        section = self.plant_section()
+        section = self.plant_section(csv=csv)
         lines = [*self.comments(), "kind: markov", f"dt: {_number(self.dt)}"]
-        if "outputs" in section:
+        if csv is not None:
+            import json
+
+            lines += [f"outputs: {self.outputs}", f"inputs: {self.inputs}"] if "outputs" in section else []
+            lines.append(f"markov: {json.dumps(csv)}")  # quoted: a name with '#' or ': ' stays one string
+        elif "outputs" in section:
             lines += [f"outputs: {section['outputs']}", f"inputs: {section['inputs']}", "markov:"]
             lines += [f"  - [{', '.join(_number(value) for value in row)}]   # h_{k}"
                       for k, row in enumerate(section["markov"])]

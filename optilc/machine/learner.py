@@ -19,7 +19,7 @@ import numpy as np
 
 from optilc.errors import DimensionError, SpecError
 
-__all__ = ["APPLIED_TOLERANCE", "LearnStep", "Learner", "Measured", "needs_feedback_input"]
+__all__ = ["APPLIED_TOLERANCE", "LearnStep", "Learner", "Measured", "needs_feedback_input", "same_input"]
 
 #: Largest difference accepted between the applied and the issued feed-forward, relative to the
 #: issued input's peak (a machine that logs 7 significant digits passes; a different input does not).
@@ -72,6 +72,15 @@ class LearnStep:
         return float(np.linalg.norm(self.error))
 
 
+def same_input(applied: np.ndarray, issued: np.ndarray, tolerance: float = APPLIED_TOLERANCE) -> bool:
+    """Whether two inputs of one shape agree to ``tolerance`` relative to the issued one's peak."""
+    applied, issued = np.asarray(applied, dtype=float), np.asarray(issued, dtype=float)
+    if applied.shape != issued.shape:
+        return False
+    scale = max(float(np.max(np.abs(issued))), 1e-300)
+    return bool(np.max(np.abs(applied - issued)) <= tolerance * scale)
+
+
 def needs_feedback_input(law) -> bool:
     """True when the law's update reads the trial's feedback input u_fb."""
     name = type(law).__name__
@@ -101,14 +110,16 @@ class Learner:
         applied any input (the first trial: zeros, or the design's ``u_ff.csv``).
     tolerance : float
         :data:`APPLIED_TOLERANCE` by default.
+    workspace : Workspace or None
+        ``law.init(problem)`` when the caller has it already (an artifact's).
     """
 
     def __init__(self, law, problem, *, actuator=None, limit: bool = True, issued: np.ndarray | None = None,
-                 tolerance: float = APPLIED_TOLERANCE):
+                 tolerance: float = APPLIED_TOLERANCE, workspace=None):
         if problem.reference is None:
             raise SpecError("the learner forms e = r - y: the problem needs its reference")
         self.law, self.problem = law, problem
-        self.workspace = law.init(problem)
+        self.workspace = law.init(problem) if workspace is None else workspace
         loop = problem.loop
         limited = limit and loop.structure == "feedforward"
         self.actuator = (loop.actuator if actuator is None else actuator) if limited else None
@@ -122,7 +133,8 @@ class Learner:
         from optilc.machine.artifact import load_law
 
         artifact = folder if hasattr(folder, "problem") else load_law(folder)
-        return cls(artifact.law, artifact.problem(), issued=issued, tolerance=tolerance)
+        problem = artifact.problem()
+        return cls(artifact.law, problem, issued=issued, tolerance=tolerance, workspace=artifact.workspace(problem))
 
     @property
     def reference(self) -> np.ndarray:
@@ -178,7 +190,7 @@ class Learner:
 
     def check_applied(self, u_ff: np.ndarray) -> None:
         """Refuse an applied input that is not the one issued last."""
-        if self.issued is None:
+        if self.issued is None or same_input(u_ff, self.issued, self.tolerance):
             return
         difference = np.abs(u_ff - self.issued)
         scale = max(float(np.max(np.abs(self.issued))), 1e-300)

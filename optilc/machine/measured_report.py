@@ -5,14 +5,14 @@ measured output y, the error ``r - y``, the applied feed-forward and (when the t
 it) the feedback input. They become a :class:`~optilc.simulation.experiment.History` like a
 simulated one, so the certificate, the assessment (the lifted model's prediction from the
 machine's own trial 0), the design review and every figure are computed by the same code as
-for ``optilc design``. The report has two verification runs: the machine first (its label
-``machine (measured)``; summary.json's ``verification`` is the machine's), then the design's
-own simulation on the design model, stored in the artifact (``verification.actual``).
+for ``optilc design``. The report has two verification runs, as a design with an actual plant:
+the design's own simulation on the design model, stored in the artifact (summary.json's
+``verification``), then the machine (label ``machine (measured)``, ``verification.actual``); the
+title, the headline and summary.json's ``measured`` say that the second run was measured.
 """
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -71,8 +71,7 @@ def write_measured_report(law_dir, *, out=None, force: bool = False) -> list[Pat
         raise SpecError(f"{artifact.folder}: no trial recorded yet (no {LOG_NAME}); run optilc learn first")
     out_dir = Path(out) if out is not None else artifact.folder / "report"
     report.check_output(out_dir, force=force)
-    law_sha256 = hashlib.sha256((artifact.folder / "law.json").read_bytes()).hexdigest()
-    with TrialLog(log_path, law_sha256=law_sha256) as log:
+    with TrialLog(log_path, law_sha256=artifact.law_sha256) as log:
         trials = log.trials()
     if not trials:
         raise SpecError(f"{log_path}: no trial recorded yet; run optilc learn first")

@@ -31,7 +31,7 @@ import numpy as np
 
 from optilc.errors import SpecError
 
-__all__ = ["LearnOutcome", "learn_step"]
+__all__ = ["LearnOutcome", "grid_deviation", "learn_step"]
 
 #: The next input's default file, inside the law artifact's folder.
 DEFAULT_NEXT = "next_u_ff.csv"
@@ -109,27 +109,31 @@ def learn_step(law_dir, trial_path, *, out=None, force: bool = False) -> LearnOu
     if artifact.learn_refusal is not None:
         raise SpecError(f"optilc learn cannot run this {artifact.meta.get('kind')} law: {artifact.learn_refusal}")
     folder = artifact.folder
-    next_file = Path(out) if out is not None else folder / DEFAULT_NEXT
-    law_sha256 = _sha256(folder / "law.json")
-    log = TrialLog(folder / LOG_NAME, law_sha256=law_sha256)
-    staged = None
+    next_file = (Path(out) if out is not None else folder / DEFAULT_NEXT).absolute()
+    trial = _read(artifact, Path(trial_path))  # before the log is opened: a refused file leaves no trace
+    log_path = folder / LOG_NAME
+    new_log = not log_path.exists()
+    log = TrialLog(log_path, law_sha256=artifact.law_sha256)
+    staged, done = None, False
     try:
         with log.step():
-            outcome, staged = _step(artifact, log, Path(trial_path), next_file, force=force)
+            outcome, staged = _step(artifact, log, trial, Path(trial_path), next_file, force=force)
         # Committed: only now does the next input appear under its name.
         publish(staged, outcome.next_file)
-        staged = None
+        staged, done = None, True
         return outcome
     finally:
         log.close()
         if staged is not None:
             staged.unlink(missing_ok=True)
+        if new_log and not done:  # the first step failed: no empty log stays behind
+            for suffix in ("", "-wal", "-shm"):
+                Path(f"{log_path}{suffix}").unlink(missing_ok=True)
 
 
-def _step(artifact, log, trial_path: Path, next_file: Path, *, force: bool) -> LearnOutcome:
+def _step(artifact, log, trial, trial_path: Path, next_file: Path, *, force: bool) -> LearnOutcome:
     from optilc.machine.learner import Learner, Measured, needs_feedback_input
 
-    trial = _read(artifact, trial_path)
     last = log.last()
     repeated = log.find(trial.sha256)
     if repeated is not None:
@@ -176,13 +180,24 @@ def _read(artifact, trial_path: Path):
                         f"({', '.join(channels['feedback_columns'])}), got {trial.signal('u_fb').shape[1]}", path=name)
     if trial.samples != artifact.samples:
         raise SpecError(f"expected {artifact.samples} samples (the law's trial), got {trial.samples}", path=name)
-    grid = trial.t - trial.t[0]
-    deviation = np.max(np.abs(grid - artifact.t))
-    if deviation > GRID_TOLERANCE * artifact.dt:
-        sample = int(np.argmax(np.abs(grid - artifact.t)))
+    deviation, allowed, sample = grid_deviation(trial.t, artifact.dt)
+    if deviation > allowed:
         raise SpecError(f"column 't': expected the law's time grid t0 + k*{artifact.dt:g} s, got a time off by "
                         f"{deviation:.3g} s at sample {sample}", path=name)
     return trial
+
+
+def grid_deviation(t: np.ndarray, dt: float) -> tuple[float, float, int]:
+    """``(largest |t_k - t_0 - k dt|, the tolerance, its sample)`` of a trial's time stamps.
+
+    The tolerance is :data:`GRID_TOLERANCE` ``* dt`` plus the round-off of the time stamps
+    themselves, ``8 eps max |t|``: a machine's clock in seconds since 1970 (t ~ 1.7e9 s) rounds to
+    about 2e-7 s, which a 1 ms grid must accept.
+    """
+    t = np.asarray(t, dtype=float)
+    offsets = np.abs(t - t[0] - dt * np.arange(t.size))
+    allowed = GRID_TOLERANCE * dt + 8 * np.finfo(float).eps * float(np.max(np.abs(t)))
+    return float(offsets.max()), allowed, int(np.argmax(offsets))
 
 
 def _repeated(repeated, last, trial_path: Path, next_file: Path, artifact, trial_t0: float):
@@ -201,15 +216,24 @@ def _repeated(repeated, last, trial_path: Path, next_file: Path, artifact, trial
 
 def _check_order(log, u_ff: np.ndarray, learner, trial_path: Path) -> None:
     """An applied input equal to an older issued one: the trial is out of order."""
+    from optilc.machine.learner import same_input
+
     try:
         learner.check_applied(u_ff)
     except SpecError:
+        last = log.last()
+        stale = _sha256(Path(last.next_file)) != last.next_sha256
+        hint = (f"; {last.next_file} does not hold the last issued input (the step of trial {last.trial} was "
+                f"interrupted before it wrote it): run that step again (optilc learn ... --trial "
+                f"{last.trial_file}) to write it, then play it" if stale else "")
         for older in reversed(log.trials()[:-1]):
-            scale = max(float(np.max(np.abs(older.u_next))), 1e-300)
-            if np.max(np.abs(u_ff - older.u_next)) <= learner.tolerance * scale:
+            if same_input(u_ff, older.u_next, learner.tolerance):
                 raise SpecError(f"out of order: this trial played the input issued after trial {older.trial}, but "
-                                f"trial {log.count() - 1} has been recorded since; play the last NEXT.csv. Nothing "
-                                "was written", path=str(trial_path)) from None
+                                f"trial {log.count() - 1} has been recorded since; play the last NEXT.csv{hint}. "
+                                "Nothing was written", path=str(trial_path)) from None
+        if stale:
+            raise SpecError(f"the trial did not play the input issued last{hint}. Nothing was written",
+                            path=str(trial_path)) from None
         raise
 
 
@@ -228,18 +252,15 @@ def _check_out(next_file: Path, last, applied: np.ndarray, *, force: bool) -> No
 
 
 def _holds_input(path: Path, applied: np.ndarray) -> bool:
-    """Whether ``path`` is a feed-forward file (``t``, ``u_ff``..) equal to ``applied`` (relative 1e-6)."""
-    from optilc.machine.learner import APPLIED_TOLERANCE
+    """Whether ``path`` is a feed-forward file (``t``, ``u_ff``..) equal to ``applied``."""
+    from optilc.machine.learner import same_input
     from optilc.machine.trial_files import read_trial
 
     try:
         played = np.asarray(read_trial(path, required=("u_ff",), optional=()).signal("u_ff"))
     except SpecError:
         return False
-    if played.shape != applied.shape:
-        return False
-    scale = max(float(np.max(np.abs(applied))), 1e-300)
-    return bool(np.max(np.abs(played - applied)) <= APPLIED_TOLERANCE * scale)
+    return same_input(played, applied)
 
 
 def _next_text(artifact, t, u_next: np.ndarray) -> str:
@@ -268,4 +289,7 @@ def _stage(target: Path, text: str) -> Path:
     if not target.parent.is_dir():
         raise SpecError(f"cannot write {target}: its folder does not exist", path="--out")
     _clean_staged(target)
-    return stage_text(target, text)
+    try:
+        return stage_text(target, text)
+    except OSError as error:
+        raise SpecError(f"cannot write {target}: {error.strerror}", path="--out") from None

@@ -28,10 +28,7 @@ def status_text(law_dir) -> str:
     log_path = artifact.folder / LOG_NAME
     if not log_path.exists():
         return f"{head}\nno trial recorded yet ({log_path} does not exist): optilc learn {artifact.folder} --trial TRIAL.csv"
-    import hashlib
-
-    law_sha256 = hashlib.sha256((artifact.folder / "law.json").read_bytes()).hexdigest()
-    with TrialLog(log_path, law_sha256=law_sha256) as log:
+    with TrialLog(log_path, law_sha256=artifact.law_sha256) as log:
         trials = log.trials()
     simulated = meta["trials"]["error_norm"]
     rows = [("trial", "recorded (UTC)", "error 2-norm", "ratio", "rms", "max", "simulated 2-norm", "clipped",

@@ -196,7 +196,11 @@ class _Step:
         self.connection = connection
 
     def __enter__(self):
-        self.connection.execute("BEGIN IMMEDIATE")
+        try:
+            self.connection.execute("BEGIN IMMEDIATE")
+        except sqlite3.OperationalError as error:
+            raise SpecError(f"the trial log cannot be locked ({error}): another optilc learn is using it, or the "
+                            "folder is not writable; nothing was written") from None
         return self
 
     def __exit__(self, kind, value, traceback) -> None:

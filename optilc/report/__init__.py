@@ -36,7 +36,8 @@ def check_output(out_dir: str | Path, *, force: bool) -> None:
     Raises
     ------
     OutputExists
-        ``out_dir`` is a file, or already holds a report and ``force`` is False.
+        ``out_dir`` is a file, or already holds a report and ``force`` is False, or its law
+        artifact holds a machine's trial log (``law/trials.sqlite``; refused even with ``force``).
     OutputNotWritable
         ``out_dir`` (or, when it does not exist yet, the nearest existing folder above it, where
         it would be created) is not a writable folder.
@@ -44,6 +45,12 @@ def check_output(out_dir: str | Path, *, force: bool) -> None:
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputExists(f"expected a directory for the report, got an existing file: {out_dir}", path="--out")
+    log = out_dir / "law" / "trials.sqlite"
+    if log.exists():  # trials measured on a machine with the old law: never replaced, even with --force
+        raise OutputExists(f"{out_dir / 'law'} holds the trial log of a machine that learned with the law designed "
+                           f"there ({log}); a new design would replace that law and lose the log, so it is not "
+                           "written: move the law folder away (its report stays readable), or choose another --out",
+                           path="--out")
     existing = [name for name in OUTPUT_FILES if (out_dir / name).exists()]
     if existing and not force:
         raise OutputExists(f"{out_dir} already holds {', '.join(existing)}; not overwritten (use --force to "

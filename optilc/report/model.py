@@ -227,8 +227,8 @@ def _measured_line(runs, measured: dict) -> str:
     """The machine's trials in the headline: how many, from where to where, and whether they stalled."""
     history = next(run.history for run in runs if run.label == measured["label"])
     norms = np.asarray(history.error_norm, dtype=float)
-    line = (f"On the machine, over {len(norms) - 1} measured trials the error 2-norm went from {norms[0]:.4g} to "
-            f"{norms[-1]:.4g}")
+    line = (f"On the machine, in {len(norms)} measured trials the error 2-norm went from {norms[0]:.4g} (trial 0) to "
+            f"{norms[-1]:.4g} (trial {len(norms) - 1})")
     from optilc.studies import Thresholds
     from optilc.studies.review_signals import stall_point
 

@@ -89,12 +89,15 @@ class History:
         return np.linalg.norm(self.u_fb.reshape(len(self.trials), -1), axis=1)
 
 
-def _check_finite(record, trial: int, actual: bool) -> None:
+def _check_finite(record, trial: int, actual: bool, *, user_plant: bool = False) -> None:
     """Refuse a trial whose output, error or inputs are not finite (an unstable loop, a diverging law)."""
     for name in ("y", "e", "u_fb"):
         values = np.asarray(getattr(record, name), dtype=float)
         if values.ndim and not np.all(np.isfinite(values)):
             sample = int(np.flatnonzero(~np.isfinite(values.reshape(values.shape[0], -1)).all(axis=1))[0])
+            if user_plant:
+                raise NumericalFailure(f"trial {trial}: the plant callable returned {_NAMES[name]} that is not finite "
+                                       f"from sample {sample} on; the learning stops there")
             on = "the actual plant" if actual else "the design model"
             raise NumericalFailure(
                 f"trial {trial} on {on}: the simulated {_NAMES[name]} is not finite from sample {sample} on "
@@ -135,8 +138,10 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
         What the trials run on (default the design loop): another loop, or a user's own plant as
         a callable ``actual(u_ff) -> y`` for a whole trial, ``u_ff`` (N, channels) in, the
         measured ``y`` (N, ny) out (or a tuple ``(y, u_fb)`` when the callable knows its feedback
-        input) — a simulator or a hardware driver in Python. The callable runs its own loop and
-        disturbances; ``disturbances`` then only sets the seed of nothing, and ``e = r - y``.
+        input) — a simulator or a hardware driver in Python. The callable runs its own loop,
+        disturbances and noise (``disturbances`` must then be None), ``e = r - y``, and it is given
+        the law's update limited by the design loop's actuator (feed-forward structure), as
+        ``optilc learn`` issues it.
     disturbances : Disturbances, optional
         Repetitive disturbances and seeded measurement noise.
     u0 : (N, nu) ndarray, optional
@@ -170,6 +175,9 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
                               reference_rate=reference_rate, reference_acceleration=reference_acceleration)
     workspace = law.init(problem)
     in_trial = law.in_trial(problem) if hasattr(law, "in_trial") else None
+    if user_plant and (disturbances.output is not None or disturbances.input is not None
+                       or disturbances.varies_per_trial):
+        raise SpecError("a plant given as a callable runs its own disturbances and noise: pass disturbances=None")
     if user_plant and in_trial is not None:
         raise SpecError(f"the {law.name} law has in-trial dynamics (a term inside the loop's sample loop): it cannot "
                         "run on a plant given as a callable of whole trials")
@@ -181,13 +189,15 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
         params.append(law.state(workspace) if hasattr(law, "state") else None)
         noise, output, inputs = disturbances.trial_signals(rng, samples, loop.ny, loop.nu)
         if user_plant:
+            if loop.actuator is not None and loop.structure == "feedforward":
+                u = loop.actuator.limit_signal(u, loop.dt)  # what the machine is asked to play
             record = _user_trial(actual, u, reference, loop, k)
         else:
             record = plant_loop.simulate(
                 u, reference, output_disturbance=output, input_disturbance=inputs, noise=noise,
                 reference_rate=reference_rate, reference_acceleration=reference_acceleration, in_trial=in_trial,
                 in_trial_state=None if in_trial is None else law.in_trial_state(workspace))
-        _check_finite(record, k, actual is not None)
+        _check_finite(record, k, actual is not None, user_plant=user_plant)
         records.append(record)
         if progress:
             print(f"optilc: trial {k:3d}: error norm {np.linalg.norm(record.e):.4e}", file=sys.stderr)
