@@ -30,7 +30,7 @@ import numpy as np
 
 from optilc.errors import SpecError
 
-__all__ = ["MAX_BYTES", "TOKEN_CHARACTERS", "InputFiles", "csv_rows", "file_kind", "iter_csv_rows", "numeric_table",
+__all__ = ["MAX_BYTES", "TOKEN_CHARACTERS", "InputFiles", "csv_rows", "file_kind", "is_number", "iter_csv_rows", "numeric_table",
            "read_regular_text", "token"]
 
 #: Largest file a spec may read (64 MiB: a 10^6-sample trial of 8 channels at 8 characters a value).
@@ -168,6 +168,15 @@ def file_kind(mode: int) -> str:
         if test(mode):
             return kind
     return "special file"
+
+
+def is_number(cell: str) -> bool:
+    """Whether a CSV cell reads as a number (``float`` accepts it; a header cell does not)."""
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
 
 
 def token(cell: str) -> str:

@@ -13,7 +13,7 @@ import re
 
 import numpy as np
 
-from optilc.design.input_files import InputFiles, csv_rows, numeric_table, token
+from optilc.design.input_files import InputFiles, csv_rows, is_number, numeric_table, token
 from optilc.errors import SpecError
 from optilc.models.linear import LinearPlant, from_markov
 from optilc.models.ode import OdePlant
@@ -107,7 +107,7 @@ def read_markov_csv(text: str, *, outputs: int, inputs: int, name: str, path: st
         raise SpecError(f"expected one row per Markov parameter h_0, h_1, ... in {name}, got none", path=path)
     first_line, first = rows[0]
     skip = 0
-    if not all(_is_number(cell) for cell in first):
+    if not all(is_number(cell) for cell in first):
         names = [cell.strip() for cell in first]
         accepted = [expected, ["h11"]] if width == 1 else [expected]
         if names not in accepted:
@@ -137,10 +137,3 @@ def read_markov_csv(text: str, *, outputs: int, inputs: int, name: str, path: st
                         f"{expected[column] if width > 1 else 'h'} is {float(table[row, column])!r}", path=path)
     return table.reshape(-1, outputs, inputs)
 
-
-def _is_number(cell: str) -> bool:
-    try:
-        float(cell)
-    except ValueError:
-        return False
-    return True

@@ -88,6 +88,7 @@ def law_files(design, history) -> dict[str, str | bytes]:
     """
     from optilc.machine.design_model import encode_loop
     from optilc.machine.law_codec import encode_law
+    from optilc.report.model import plain
 
     law, loop, spec = design.law, design.loop, design.spec
     u_ff = history.u_ff
@@ -116,7 +117,7 @@ def law_files(design, history) -> dict[str, str | bytes]:
     meta = {
         "format": FORMAT, "format_version": FORMAT_VERSION, "optilc_version": __version__,
         "spec_name": spec.name, "spec_sha256": spec.sha256, "spec_path": spec.source_path,
-        "kind": law.name, "parameters": _plain(law.parameters()),
+        "kind": law.name, "parameters": plain(law.parameters()),
         "learn": {"supported": reason is None, "reason": reason},
         "samples": samples, "delay": delay, "window": samples - delay, "dt": float(loop.dt),
         "structure": loop.structure,
@@ -140,21 +141,6 @@ def law_files(design, history) -> dict[str, str | bytes]:
     return {f"{LAW_FOLDER}/law.json": json.dumps(meta, indent=1, allow_nan=False) + "\n",
             f"{LAW_FOLDER}/law.npz": npz_bytes(arrays),
             f"{LAW_FOLDER}/u_ff.csv": signals_csv_text(t, {"u_ff": u_ff[-1]})}
-
-
-def _plain(value):
-    """JSON-ready parameters (numpy values and tuples become floats and lists; inf as a string)."""
-    if isinstance(value, dict):
-        return {str(key): _plain(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(item) for item in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, (np.floating, float)):
-        return float(value) if np.isfinite(value) else repr(float(value))
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
 
 
 def _q_filter(law, arrays: dict) -> dict | None:

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from optilc.design.input_files import MAX_BYTES, iter_csv_rows, read_regular_text, token
+from optilc.design.input_files import MAX_BYTES, is_number, iter_csv_rows, read_regular_text, token
 from optilc.errors import DimensionError, NumericalFailure, SpecError
 
 __all__ = ["DEFAULT_OPTIONAL", "DEFAULT_REQUIRED", "MIN_ROWS", "TrialFile", "TrialFileError", "column_names",
@@ -201,7 +201,7 @@ def _channel(name: str, bases) -> tuple[str, int] | None:
 
 def _layout(columns: tuple[str, ...], *, line: int, bases, required, name: str) -> dict[str, list[int]]:
     """Column indices of every signal present, in channel order, checked against the naming rules."""
-    if all(_is_number(cell) for cell in columns):
+    if all(is_number(cell) for cell in columns):
         raise TrialFileError(f"expected a header row naming the columns ({_accepted(bases)}) first, got a row of "
                              f"numbers in line {line}", path=name)
     seen: dict[str, int] = {}
@@ -245,14 +245,6 @@ def _layout(columns: tuple[str, ...], *, line: int, bases, required, name: str) 
     return layout
 
 
-def _is_number(cell: str) -> bool:
-    try:
-        float(cell)
-    except ValueError:
-        return False
-    return True
-
-
 def _numbers(rows, columns: tuple[str, ...], *, name: str) -> np.ndarray:
     """(N, columns) floats of the data rows, every cell a finite number, at least MIN_ROWS rows."""
     width = len(columns)
@@ -265,7 +257,7 @@ def _numbers(rows, columns: tuple[str, ...], *, name: str) -> np.ndarray:
         try:
             row = [float(cell) for cell in cells]
         except ValueError:
-            column = next(j for j, cell in enumerate(cells) if not _is_number(cell))
+            column = next(j for j, cell in enumerate(cells) if not is_number(cell))
             raise TrialFileError(f"column {columns[column]!r}: expected a number in row {count + 1} (line {line}), "
                                  f"got {token(cells[column])}", path=name) from None
         if not all(map(math.isfinite, row)):
