@@ -135,14 +135,13 @@ def test_invalid_weights_are_refused(kwargs, path, message):
         NormOptimal(**kwargs)
 
 
-def test_long_window_is_refused(problem, monkeypatch):
+def test_a_long_window_is_solved_by_riccati_and_has_no_dense_linear_model(problem, monkeypatch):
     import optilc.models.lifted
 
     monkeypatch.setattr(optilc.models.lifted, "DENSE_LIMIT", 50)
     law = NormOptimal(s=1e-3)
-    match = r"task.samples: norm-optimal learning .* limited to 50 .*\(Riccati\) solve for long trials is not implemented yet"
-    with pytest.raises(SpecError, match=match):
-        law.init(problem)
+    assert "riccati" in law.init(problem).data  # tests/test_norm_optimal_long.py: equal to the dense solve
+    match = r"task.samples: the dense lifted matrices of norm-optimal learning .* limited to 50 .*the dense certificate"
     with pytest.raises(SpecError, match=match):
         law.linear_model(problem)
 

@@ -366,11 +366,48 @@ def _fir_long_certificate(law, lifted: LiftedSystem) -> Certificate:
         condition=float("nan"))
 
 
+def _norm_optimal_long_certificate(law, lifted: LiftedSystem) -> Certificate:
+    """Norm-optimal ILC on a long window: the frequency rate, and the bounds that hold for every N.
+
+    The input iteration is ``u_{k+1} = M^{-1}(qe H'H + s) u_k + ...`` with ``M = qe H'H + (s + r) I``:
+    symmetric, eigenvalues ``s / (qe sigma_i^2 + s + r)`` (``sigma_i`` the singular values of H), so
+    on every window ``rho <= ||.||_2 <= s / (s + r)`` and, with ``r = 0``, the error 2-norm never
+    increases (``||I - H (H'H + s/qe)^{-1} H'||_2 <= 1``). The rate of the infinite-length trial is
+    ``max_w s / (qe sigma_min(G(e^jw))^2 + s + r)`` on a frequency grid of the design map.
+    """
+    from optilc.analysis.lifted_iteration import FREQUENCY_OVERSAMPLING
+
+    qe, s, r = float(law.qe), float(law.s), float(law.r)
+    n, d = lifted.samples, lifted.delay
+    length = FREQUENCY_OVERSAMPLING * 2 ** int(np.ceil(np.log2(n)))
+    G = np.fft.fft(lifted.markov_range(d, n), n=length, axis=0)  # (L, ny, nu): G(e^jw) from h_d, h_d+1, ...
+    sigma_min = np.linalg.svd(G, compute_uv=False)[:, -1]
+    if lifted.ny < lifted.nu:  # a wide map has a null space: some input directions are never learned
+        sigma_min = np.zeros(length)
+    rate = float(np.max(s / (qe * sigma_min ** 2 + s + r)))
+    bound = s / (s + r)
+    result = Convergence(iteration_matrix=None, eigenvalues=np.zeros(0, dtype=complex), spectral_radius=rate,
+                         max_singular_value=bound, transient_peak=1.0, domain="input", method="frequency condition")
+    statement = (f"Long trial ({lifted.samples}-sample window, beyond the dense limit of {lifted_model.DENSE_LIMIT}; the "
+                 f"update is the Riccati solve): on every window the input iteration is symmetric with eigenvalues "
+                 f"s / (qe sigma_i^2 + s + r), so rho <= ||M||_2 <= s / (s + r) = {bound:.4g}"
+                 + (" and the error 2-norm never increases on the design model" if r == 0 else "")
+                 + f". The rate of the infinite-length trial, max_w s / (qe sigma_min(G)^2 + s + r) on the design map, "
+                 f"is {rate:.4g}; no lifted eigenvalues or singular values were computed. No plant-model mismatch is "
+                 "covered by this certificate.")
+    return _single_plant_certificate(law, lifted, result, statement, eta_ranges=scalar_gain_ranges(law, lifted),
+                                     deadbeat=None, condition=float("nan"))
+
+
 def _certify_one(law, problem) -> Certificate:
     if getattr(law, "name", "") == "fir":
         lifted = problem.lifted(law.init(problem).delay)
         if is_long(lifted):
             return _fir_long_certificate(law, lifted)
+    if getattr(law, "name", "") == "norm_optimal":
+        lifted = problem.lifted(problem.relative_degree if law.delay is None else law.delay)
+        if is_long(lifted):
+            return _norm_optimal_long_certificate(law, lifted)
     linear = law.linear_model(problem)
     lifted = linear.lifted
     try:

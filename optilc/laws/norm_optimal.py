@@ -2,10 +2,11 @@
 
 ``u_{k+1}`` minimises ``||e_{k+1}||_Qe^2 + ||u_{k+1} - u_k||_S^2 + ||u_{k+1}||_R^2`` with the
 next error predicted by the design model, ``e_{k+1} = e_k - H (u_{k+1} - u_k)``. This module
-solves it with the dense lifted H and a Cholesky factorisation made once per experiment, so it
-is limited to windows of :data:`optilc.analysis.DENSE_LIMIT` samples x channels; the structured
-(Riccati) solve for long trials is not implemented yet (DESIGN.md numerical rules). Bounds on
-the input (the constrained QP) are not covered here either.
+solves it with the dense lifted H and a Cholesky factorisation made once per experiment up to
+:data:`optilc.analysis.DENSE_LIMIT` samples x channels, and above that by the Riccati recursion
+on the design map's state-space model (:mod:`optilc.laws.norm_optimal_riccati`: O(N n_x^3) once,
+O(N n_x^2) per trial, no lifted matrix; DESIGN.md numerical rules). Bounds on the input (the
+constrained QP) are not covered here.
 """
 
 from __future__ import annotations
@@ -87,6 +88,15 @@ class NormOptimal(LearningLaw):
 
     def init(self, problem) -> Workspace:
         workspace = self._workspace(problem, self.delay)
+        if is_long(problem.lifted(workspace.delay)):
+            # Long windows: the Riccati recursion on the state-space model, never the lifted H.
+            from optilc.laws.norm_optimal_riccati import riccati_gains
+
+            _check_weights_solvable(self.s, self.r)
+            workspace.data["riccati"] = riccati_gains(
+                problem.loop.feedforward_system(), samples=problem.samples, delay=workspace.delay,
+                qe=float(self.qe), s=float(self.s), r=float(self.r))
+            return workspace
         H = self._window_matrix(problem, workspace.delay)
         normal = float(self.qe) * (H.T @ H)
         workspace.data["H"] = H
@@ -99,6 +109,12 @@ class NormOptimal(LearningLaw):
         from scipy.linalg import cho_solve
 
         d, n = workspace.delay, workspace.window
+        if "riccati" in workspace.data:
+            from optilc.laws.norm_optimal_riccati import riccati_step
+
+            u_next = np.array(u, dtype=float, copy=True)
+            u_next[:n] += riccati_step(workspace.data["riccati"], e, u_next)
+            return u_next
         H = workspace.data["H"]
         u_window = np.asarray(u, dtype=float)[:n].reshape(-1)
         e_window = shift_back(np.asarray(e, dtype=float), d, n).reshape(-1)
@@ -134,12 +150,20 @@ class NormOptimal(LearningLaw):
         lifted = problem.lifted(delay)
         if is_long(lifted):
             raise SpecError(
-                f"norm-optimal learning solves with the dense lifted matrix, limited to "
-                f"{lifted_model.DENSE_LIMIT} samples x channels; got a {lifted.samples}-sample window "
-                f"({lifted.nu} inputs, {lifted.ny} outputs). The structured (Riccati) solve for long "
-                "trials is not implemented yet: shorten the task or use p_type",
+                f"the dense lifted matrices of norm-optimal learning (its linear model for the certificate) "
+                f"are limited to {lifted_model.DENSE_LIMIT} samples x channels; got a {lifted.samples}-sample "
+                f"window ({lifted.nu} inputs, {lifted.ny} outputs). The update itself runs on long windows "
+                "(the Riccati solve); its input iteration has the eigenvalues s / (qe sigma_i^2 + s + r) < 1 "
+                "for every plant model, but the dense certificate of a long window is not computed",
                 path="task.samples")
         return lifted.H
+
+
+def _check_weights_solvable(s, r) -> None:
+    """The Riccati solve needs ``s + r > 0`` (then every ``G_t`` is positive definite)."""
+    if not float(s) + float(r) > 0:
+        raise SpecError("norm-optimal learning on a long window (the Riccati solve) needs s + r > 0, got s = r = 0: "
+                        "give s (a slower, more robust step) or r", path="learning.s")
 
 
 def _check_weight(value, path: str, *, positive: bool) -> None:
