@@ -71,3 +71,17 @@ def test_a_long_window_without_s_or_r_is_refused(monkeypatch, example_loop):
     problem = optilc.LearningProblem(loop=example_loop, samples=60)
     with pytest.raises(SpecError, match="learning.s: norm-optimal learning on a long window .* needs s \\+ r > 0"):
         optilc.NormOptimal(qe=1.0).init(problem)
+
+
+def test_the_long_window_rate_approaches_the_dense_spectral_radius(example_loop, monkeypatch):
+    """The infinite-trial rate max_w s/(qe sigma_min(G)^2 + s + r) against s/(qe sigma_min(H)^2 + s + r) of a
+    400-sample window (Example 5.1's loop: zeros at -0.306 and -0.002, well inside the unit circle, so the
+    finite Toeplitz sigma_min approaches min_w |G|; Boettcher & Grudsky, Spectral Properties of Banded Toeplitz
+    Matrices, 2005). Tolerance 2 %; measured 1.8e-6 relative here."""
+    law = optilc.NormOptimal(qe=1.0, s=0.05, r=0.01)
+    problem = optilc.LearningProblem(loop=example_loop, samples=400)
+    sigma = np.linalg.svd(problem.lifted(1).H, compute_uv=False)
+    dense_rate = 0.05 / (sigma[-1] ** 2 + 0.06)
+    monkeypatch.setattr(lifted_model, "DENSE_LIMIT", 20)
+    certificate = optilc.certify(law, optilc.LearningProblem(loop=example_loop, samples=400))
+    assert certificate.convergence.spectral_radius == pytest.approx(dense_rate, rel=0.02)

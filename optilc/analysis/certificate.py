@@ -380,10 +380,14 @@ def _norm_optimal_long_certificate(law, lifted: LiftedSystem) -> Certificate:
     qe, s, r = float(law.qe), float(law.s), float(law.r)
     n, d = lifted.samples, lifted.delay
     length = FREQUENCY_OVERSAMPLING * 2 ** int(np.ceil(np.log2(n)))
-    G = np.fft.fft(lifted.markov_range(d, n), n=length, axis=0)  # (L, ny, nu): G(e^jw) from h_d, h_d+1, ...
-    sigma_min = np.linalg.svd(G, compute_uv=False)[:, -1]
+    # G(e^jw) from h_d, h_d+1, ... on [0, pi] (real Markov parameters: the rest is its mirror image).
+    G = np.fft.rfft(lifted.markov_range(d, n), n=length, axis=0)  # (L/2 + 1, ny, nu)
     if lifted.ny < lifted.nu:  # a wide map has a null space: some input directions are never learned
-        sigma_min = np.zeros(length)
+        sigma_min = np.zeros(G.shape[0])
+    elif lifted.nu == 1:  # a column: its one singular value is its norm
+        sigma_min = np.linalg.norm(G[:, :, 0], axis=1)
+    else:
+        sigma_min = np.linalg.svd(G, compute_uv=False)[:, -1]
     rate = float(np.max(s / (qe * sigma_min ** 2 + s + r)))
     bound = s / (s + r)
     result = Convergence(iteration_matrix=None, eigenvalues=np.zeros(0, dtype=complex), spectral_radius=rate,
