@@ -85,3 +85,17 @@ def test_the_long_window_rate_approaches_the_dense_spectral_radius(example_loop,
     monkeypatch.setattr(lifted_model, "DENSE_LIMIT", 20)
     certificate = optilc.certify(law, optilc.LearningProblem(loop=example_loop, samples=400))
     assert certificate.convergence.spectral_radius == pytest.approx(dense_rate, rel=0.02)
+
+
+def test_a_long_constrained_design_is_certified_like_its_unconstrained_update(example_loop, monkeypatch):
+    """validate accepted a long constrained spec that design then refused (issue 13, item 2): now both accept it."""
+    from optilc.laws import ConstrainedNormOptimal
+
+    monkeypatch.setattr(lifted_model, "DENSE_LIMIT", 20)
+    law = ConstrainedNormOptimal(qe=1.0, s=0.05, r=0.01, u_ff_lower=-20.0, u_ff_upper=20.0)
+    problem = optilc.LearningProblem(loop=example_loop, samples=60)
+    constrained = optilc.certify(law, problem)
+    unconstrained = optilc.certify(law.unconstrained, problem)
+    assert constrained.law == "constrained"
+    assert constrained.convergence.spectral_radius == unconstrained.convergence.spectral_radius
+    assert "the bounds of the constrained QP are not covered" in constrained.statement

@@ -366,7 +366,7 @@ def _fir_long_certificate(law, lifted: LiftedSystem) -> Certificate:
         condition=float("nan"))
 
 
-def _norm_optimal_long_certificate(law, lifted: LiftedSystem) -> Certificate:
+def _norm_optimal_long_certificate(law, lifted: LiftedSystem, *, weights=None) -> Certificate:
     """Norm-optimal ILC on a long window: the frequency rate, and the bounds that hold for every N.
 
     The input iteration is ``u_{k+1} = M^{-1}(qe H'H + s) u_k + ...`` with ``M = qe H'H + (s + r) I``:
@@ -377,7 +377,8 @@ def _norm_optimal_long_certificate(law, lifted: LiftedSystem) -> Certificate:
     """
     from optilc.analysis.lifted_iteration import FREQUENCY_OVERSAMPLING
 
-    qe, s, r = float(law.qe), float(law.s), float(law.r)
+    weights = law if weights is None else weights
+    qe, s, r = float(weights.qe), float(weights.s), float(weights.r)
     n, d = lifted.samples, lifted.delay
     length = FREQUENCY_OVERSAMPLING * 2 ** int(np.ceil(np.log2(n)))
     # G(e^jw) from h_d, h_d+1, ... on [0, pi] (real Markov parameters: the rest is its mirror image).
@@ -399,6 +400,9 @@ def _norm_optimal_long_certificate(law, lifted: LiftedSystem) -> Certificate:
                  + f". The rate of the infinite-length trial, max_w s / (qe sigma_min(G)^2 + s + r) on the design map, "
                  f"is {rate:.4g}; no lifted eigenvalues or singular values were computed. No plant-model mismatch is "
                  "covered by this certificate.")
+    if weights is not law:
+        statement += (" It is the certificate of the unconstrained update with the same weights: the bounds of "
+                      "the constrained QP are not covered.")
     return _single_plant_certificate(law, lifted, result, statement, eta_ranges=scalar_gain_ranges(law, lifted),
                                      deadbeat=None, condition=float("nan"))
 
@@ -408,10 +412,11 @@ def _certify_one(law, problem) -> Certificate:
         lifted = problem.lifted(law.init(problem).delay)
         if is_long(lifted):
             return _fir_long_certificate(law, lifted)
-    if getattr(law, "name", "") == "norm_optimal":
+    if getattr(law, "name", "") in ("norm_optimal", "constrained"):
         lifted = problem.lifted(problem.relative_degree if law.delay is None else law.delay)
         if is_long(lifted):
-            return _norm_optimal_long_certificate(law, lifted)
+            return _norm_optimal_long_certificate(
+                law, lifted, weights=law.unconstrained if law.name == "constrained" else None)
     linear = law.linear_model(problem)
     lifted = linear.lifted
     try:
