@@ -199,6 +199,8 @@ def _plant_shape(model, spec=None) -> tuple[int, int, int]:
     if kind == "planar_manipulator":
         n = len(model.masses)
         return 2 * n, n, n
+    if kind == "pid":
+        return 2, 1, 1  # at most an integrator and a derivative filter
     return 0, 1, 1  # pd feedback: no states
 
 

@@ -28,8 +28,9 @@ def build(model, *, dt: float, path: str, default_domain: str,
 
     Parameters
     ----------
-    model : TransferFunctionModel, StateSpaceModel, MarkovModel or OdeModel
-        Validated spec section (``optilc.spec``).
+    model : TransferFunctionModel, StateSpaceModel, MarkovModel, OdeModel or PidFeedbackSpec
+        Validated spec section (``optilc.spec``); a ``pid`` controller is continuous and discretised
+        at ``dt`` (:mod:`optilc.models.pid`).
     dt : float
         Sample time of the loop in seconds.
     path : str
@@ -37,7 +38,7 @@ def build(model, *, dt: float, path: str, default_domain: str,
     default_domain : {"continuous", "discrete"}
         Domain when the section does not say (plants: continuous, controllers: discrete).
     variables : dict of str to float, optional
-        Task variables that transfer-function coefficients given as text may use.
+        Task variables that transfer-function coefficients and state-space entries given as text may use.
     files : InputFiles, optional
         Where the section's files come from (a ``markov`` plant's CSV); required for those.
 
@@ -47,12 +48,16 @@ def build(model, *, dt: float, path: str, default_domain: str,
     """
     from optilc.models import PLANT_KINDS
 
-    if model.kind not in PLANT_KINDS or model.kind == "planar_manipulator":
+    if model.kind not in (*PLANT_KINDS, "pid") or model.kind == "planar_manipulator":
         raise SpecError(f"expected kind {', '.join(kind for kind in PLANT_KINDS if kind != 'planar_manipulator')}, "
                         f"got {model.kind!r}", path=f"{path}.kind")
     # CasADi function names: letters, digits and single underscores.
     name = re.sub(r"[^A-Za-z0-9]+", "_", path).strip("_")
     try:
+        if model.kind == "pid":
+            from optilc.models.pid import from_pid_spec
+
+            return from_pid_spec(model, dt=dt, name=name, path=path)
         if model.kind == "markov" and isinstance(model.markov, str):
             return _markov_from_file(model, dt=dt, name=name, path=path, files=files)
         continuous = getattr(model, "domain", None) or default_domain

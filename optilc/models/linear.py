@@ -17,7 +17,7 @@ from optilc.spec.expressions import from_roots
 from optilc.spec.sizes import MAX_MARKOV
 
 __all__ = ["LinearPlant", "coefficients", "discretise", "from_markov", "from_roots", "from_state_space",
-           "from_transfer_function"]
+           "from_transfer_function", "matrix_entries"]
 
 #: Discretisation methods accepted by control.sample_system.
 DISCRETISATION_METHODS = ("zoh", "foh", "tustin", "bilinear", "backward_diff", "euler", "impulse")
@@ -56,7 +56,7 @@ class LinearPlant:
     @classmethod
     def from_spec(cls, model, *, dt: float, continuous: bool, name: str, path: str,
                   variables: dict[str, float]) -> LinearPlant:
-        """From a ``transfer_function``, ``state_space`` or inline ``markov`` section (text coefficients: task variables)."""
+        """From a ``transfer_function``, ``state_space`` or inline ``markov`` section (text entries: task variables)."""
         if model.kind == "markov":
             return _inline_markov(model, dt=dt, name=name, path=path)
         if model.kind == "transfer_function":
@@ -64,8 +64,9 @@ class LinearPlant:
             den = coefficients(model.den, variables, path=f"{path}.den")
             return from_transfer_function(num, den, dt=dt, continuous=continuous, method=model.method, name=name,
                                           path=path)
-        return from_state_space(model.A, model.B, model.C, model.D, dt=dt, continuous=continuous,
-                                method=model.method, name=name, path=path)
+        A, B, C = (matrix_entries(getattr(model, key), variables, path=f"{path}.{key}") for key in "ABC")
+        D = None if model.D is None else matrix_entries(model.D, variables, path=f"{path}.D")
+        return from_state_space(A, B, C, D, dt=dt, continuous=continuous, method=model.method, name=name, path=path)
 
     @property
     def nx(self) -> int:
@@ -313,3 +314,11 @@ def coefficients(values, variables: dict[str, float], *, path: str) -> list[floa
             value = float(expression.evaluate(**{name: variables[name] for name in expression.names}))
         out.append(value)
     return out
+
+
+def matrix_entries(rows, variables: dict[str, float], *, path: str) -> list[list[float]]:
+    """A state-space matrix (a list of rows) with text entries evaluated as expressions of task variables.
+
+    The key path of entry (i, j) is ``{path}[i][j]`` (e.g. ``plant.A[1][0]``), as in :func:`coefficients`.
+    """
+    return [coefficients(row, variables, path=f"{path}[{index}]") for index, row in enumerate(rows)]

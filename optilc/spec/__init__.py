@@ -13,6 +13,7 @@ _EXPORTS = {
     "ManipulatorModel": "plant",
     "OdeModel": "plant",
     "PdFeedbackSpec": "plant",
+    "PidFeedbackSpec": "plant",
     "PrefilterSpec": "plant",
     "StateSpaceModel": "plant",
     "StribeckSpec": "plant",

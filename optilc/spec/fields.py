@@ -21,7 +21,7 @@ from optilc.spec import expressions as expr
 from optilc.spec.expressions import from_roots
 from optilc.spec.sizes import MAX_ORDER
 
-__all__ = ["CsvSignal", "SpecModel"]
+__all__ = ["CsvSignal", "ExpressionMatrix", "SpecModel"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -63,6 +63,44 @@ def _matrix(value: Any) -> tuple[tuple[float, ...], ...]:
     if len({len(row) for row in matrix}) != 1:
         raise PydanticCustomError("matrix", "expected rows of equal length")
     return matrix
+
+
+def _expression_matrix(value: Any) -> tuple[tuple[float | str, ...], ...]:
+    """A state-space matrix: like :func:`_matrix`, an entry may be text (an expression of task variables).
+
+    Text is checked when the plant is built (:func:`optilc.models.linear.matrix_entries`), with
+    the entry's key path, e.g. ``plant.A[1][0]``.
+    """
+    if isinstance(value, str) or (isinstance(value, (int, float)) and not isinstance(value, bool)):
+        return ((_matrix_entry(value, 0, 0),),)
+    if not isinstance(value, (list, tuple)) or not value:
+        raise PydanticCustomError("matrix", "expected a matrix as a list of rows, e.g. [[1, 0], [0, 1]] (an entry "
+                                  "a number or an expression of task variables as text)")
+    rows = value if isinstance(value[0], (list, tuple)) else [value]
+    matrix = []
+    for i, row in enumerate(rows):
+        if not isinstance(row, (list, tuple)) or not row:
+            raise PydanticCustomError("matrix", "expected row [{row}] a non-empty list of entries, got {value}",
+                                      {"row": i, "value": repr(row)})
+        matrix.append(tuple(_matrix_entry(entry, i, j) for j, entry in enumerate(row)))
+    if len({len(row) for row in matrix}) != 1:
+        raise PydanticCustomError("matrix", "expected rows of equal length")
+    return tuple(matrix)
+
+
+def _matrix_entry(value: Any, row: int, column: int) -> float | str:
+    if isinstance(value, str):
+        if not value.strip():
+            raise PydanticCustomError("matrix", "expected entry [{row}][{column}] a number or an expression of "
+                                      "task variables, got ''", {"row": row, "column": column})
+        return value
+    try:
+        return _number(value)
+    except PydanticCustomError as error:
+        raise PydanticCustomError("matrix", "expected entry [{row}][{column}] a finite number or an expression of "
+                                  "task variables as text, got {value} ({message})",
+                                  {"row": row, "column": column, "value": repr(value),
+                                   "message": error.message()}) from None
 
 
 def _gain(value: Any) -> float | tuple[tuple[float, ...], ...]:
@@ -137,6 +175,14 @@ _MATRIX_SCHEMA = [{"type": "array", "items": {"type": "number"}},
                   {"type": "array", "items": {"type": "array", "items": {"type": "number"}}}]
 Matrix = Annotated[tuple[tuple[float, ...], ...], BeforeValidator(_matrix), WithJsonSchema({
     "description": "a matrix: a list of rows (a flat list is one row)", "anyOf": _MATRIX_SCHEMA})]
+_ENTRY = {"type": ["number", "string"]}
+#: A state-space matrix: an entry may be text, an expression of task.variables (checked when the plant is built).
+ExpressionMatrix = Annotated[tuple[tuple[Union[float, str], ...], ...], BeforeValidator(_expression_matrix),
+                             WithJsonSchema({
+    "description": "a matrix: a list of rows (a flat list is one row); an entry is a number or an expression of "
+                   "task variables (text)",
+    "anyOf": [_ENTRY, {"type": "array", "items": _ENTRY},
+              {"type": "array", "items": {"type": "array", "items": _ENTRY}}]})]
 Gain = Annotated[Union[float, tuple[tuple[float, ...], ...]], BeforeValidator(_gain), WithJsonSchema({
     "description": "a number, or a matrix (a list of rows; a flat list is one row)",
     "anyOf": [{"type": "number"}, *_MATRIX_SCHEMA]})]

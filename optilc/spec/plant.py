@@ -1,8 +1,8 @@
 """Spec sections of the loop: plants, feedback controllers, actuator and set-point pre-filter.
 
 LTI plants (transfer function, state space, Markov parameters), non-linear plants from text expressions (``ode``),
-the planar manipulator with Stribeck friction, the robot PD feedback, the actuator limits and
-the pre-filter Q(s) of the pre-filter structure.
+the planar manipulator with Stribeck friction, the PID feedback (``pid``), the robot PD feedback, the
+actuator limits and the pre-filter Q(s) of the pre-filter structure.
 """
 
 from __future__ import annotations
@@ -12,12 +12,24 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import BeforeValidator, Field, WithJsonSchema
 from pydantic_core import PydanticCustomError
 
-from optilc.spec.fields import BoundValue, Gain, Matrix, PerJoint, Polynomial, Signals, SpecModel, _integer, _number
+from optilc.spec.fields import (
+    BoundValue,
+    ExpressionMatrix,
+    Gain,
+    PerJoint,
+    Polynomial,
+    Positive,
+    Signals,
+    SpecModel,
+    _integer,
+    _number,
+)
 from optilc.spec.sizes import MAX_MARKOV
 from optilc.spec.task import Variables
 
 __all__ = [
-    "ActuatorSpec", "ManipulatorModel", "MarkovModel", "OdeModel", "PdFeedbackSpec", "PrefilterSpec",
+    "ActuatorSpec", "ManipulatorModel", "MarkovModel", "OdeModel", "PdFeedbackSpec", "PidFeedbackSpec",
+    "PrefilterSpec",
     "StateSpaceModel", "StribeckSpec", "TransferFunctionModel",
 ]
 
@@ -45,10 +57,11 @@ class StateSpaceModel(SpecModel):
     """State space x' = A x + B u, y = C x + D u (or the discrete x(k+1) = ...)."""
 
     kind: Literal["state_space"]
-    A: Matrix
-    B: Matrix
-    C: Matrix
-    D: Matrix | None = None
+    #: Entries are numbers or text: expressions of task.variables, evaluated when the plant is built.
+    A: ExpressionMatrix
+    B: ExpressionMatrix
+    C: ExpressionMatrix
+    D: ExpressionMatrix | None = None
     dt: Annotated[float, Field(gt=0), BeforeValidator(_number)] | None = None
     domain: Domain | None = None
     method: Method = "zoh"
@@ -218,7 +231,36 @@ class PdFeedbackSpec(SpecModel):
     a: Annotated[float, Field(gt=0), BeforeValidator(_number)]
 
 
-FeedbackModel = Annotated[Union[TransferFunctionModel, StateSpaceModel, PdFeedbackSpec], Field(discriminator="kind")]
+Nonnegative = Annotated[float, Field(ge=0), BeforeValidator(_number)]
+
+
+class PidFeedbackSpec(SpecModel):
+    """A continuous PID controller, discretised at the plant's dt (optilc.models.pid).
+
+    ``form: parallel``: K(s) = kp + ki/s + kd s/(tf s + 1) (keys kp, ki, kd, tf).
+    ``form: series``: K(s) = kp (1 + 1/(ti s)) (1 + td s)/(1 + (td/n) s) (keys kp, ti, td, n).
+    The keys of the other form are refused; the cross-key rules (a filter for the derivative,
+    a non-zero gain) are checked when the controller is built, with their key paths.
+    """
+
+    kind: Literal["pid"]
+    form: Literal["parallel", "series"] = "parallel"
+    kp: Annotated[float, BeforeValidator(_number)] | None = None
+    ki: Annotated[float, BeforeValidator(_number)] | None = None
+    kd: Annotated[float, BeforeValidator(_number)] | None = None
+    #: Derivative filter time constant, s (parallel form).
+    tf: Nonnegative | None = None
+    #: Integral time, s (series form; none: no integral action).
+    ti: Positive | None = None
+    #: Derivative time, s (series form).
+    td: Nonnegative | None = None
+    #: Derivative filter ratio: the filter time constant is td/n (series form).
+    n: Positive | None = None
+    method: Method = "zoh"
+
+
+FeedbackModel = Annotated[Union[TransferFunctionModel, StateSpaceModel, PidFeedbackSpec, PdFeedbackSpec],
+                          Field(discriminator="kind")]
 
 
 # ---------------------------------------------------------------------------------------------

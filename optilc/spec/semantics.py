@@ -33,7 +33,8 @@ def _check_semantics(spec: DesignSpec) -> None:
     if spec.plant.dt is None:
         raise SpecError("expected the sample time of the loop in seconds (e.g. dt: 1.5), got none",
                         path="plant.dt")
-    if spec.feedback is not None and spec.feedback.dt is not None and abs(spec.feedback.dt - spec.dt) > 1e-12:
+    feedback_dt = getattr(spec.feedback, "dt", None)  # a pid section has no dt: it runs at the plant's
+    if feedback_dt is not None and abs(feedback_dt - spec.dt) > 1e-12:
         raise SpecError(f"expected the plant's sample time {spec.dt:g} s or none, got {spec.feedback.dt:g}",
                         path="feedback.dt")
     actual = spec.verify.actual
