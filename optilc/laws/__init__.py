@@ -9,6 +9,7 @@ from optilc.laws.adaptive import Ailc, AilcBaseline, PdIlc, RobotLaw
 from optilc.laws.base import LearningLaw, LinearLearning, Workspace
 from optilc.laws.constrained import ConstrainedNormOptimal
 from optilc.laws.fir import FirLaw
+from optilc.laws.gradient import Gradient
 from optilc.laws.lifted_matrix import LiftedMatrix
 from optilc.laws.newton import NewtonIlc
 from optilc.laws.norm_optimal import NormOptimal
@@ -17,7 +18,7 @@ from optilc.laws.parameterised import Parameterised
 from optilc.laws.q_filter import QFilter, ZeroPhaseLowPass
 
 __all__ = ["law_class", "Ailc", "AilcBaseline", "ConstrainedLeastSquares", "ConstrainedNormOptimal", "FirLaw", "FitBounds",
-           "FitResult", "LearningLaw", "LiftedMatrix", "LinearLearning", "NewtonIlc", "NormOptimal", "PType",
+           "FitResult", "Gradient", "LearningLaw", "LiftedMatrix", "LinearLearning", "NewtonIlc", "NormOptimal", "PType",
            "Parameterised", "PdIlc", "PreviousFeedback", "QFilter", "RobotLaw", "Workspace", "ZeroPhaseLowPass"]
 
 

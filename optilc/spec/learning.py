@@ -29,7 +29,7 @@ from optilc.spec.fields import (
 from optilc.spec.regressors import BoundsSpec, RegressorSpec
 
 __all__ = [
-    "AilcBaselineSpec", "AilcSpec", "ConstrainedSpec", "ConstraintSpec", "FirSpec", "InputRange", "LiftedSpec",
+    "AilcBaselineSpec", "AilcSpec", "ConstrainedSpec", "ConstraintSpec", "FirSpec", "GradientSpec", "InputRange", "LiftedSpec",
     "NewtonSpec", "NormOptimalSpec", "PTypeSpec", "ParameterisedSpec", "PdIlcSpec", "PreviousFeedbackSpec",
     "QFilterOptions", "QFilterSpec", "RobustEtaSpec", "TargetDesignSpec", "TargetSpec_",
 ]
@@ -146,6 +146,15 @@ class NormOptimalSpec(SpecModel):
     delay: Delay = None
 
 
+class GradientSpec(SpecModel):
+    """u_{k+1} = u_k + beta_k G' e_k with G' applied by adjoint simulation (long trials)."""
+
+    law: Literal["gradient"]
+    beta: Positive | None = None
+    step: Literal["fixed", "steepest"] = "fixed"
+    delay: Delay = None
+
+
 class InputRange(SpecModel):
     lower: Number | None = None
     upper: Number | None = None
@@ -234,6 +243,6 @@ class NewtonSpec(SpecModel):
 
 
 LearningSpec = Annotated[Union[PTypeSpec, PreviousFeedbackSpec, QFilterSpec, LiftedSpec, RobustEtaSpec,
-                               TargetSpec_, FirSpec, NormOptimalSpec, ConstrainedSpec, ParameterisedSpec,
+                               TargetSpec_, FirSpec, NormOptimalSpec, GradientSpec, ConstrainedSpec, ParameterisedSpec,
                                NewtonSpec, PdIlcSpec, AilcSpec, AilcBaselineSpec],
                          Field(discriminator="law")]
