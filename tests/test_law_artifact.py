@@ -155,3 +155,30 @@ def test_a_hostile_npz_or_law_json_is_refused_before_anything_is_allocated(shipp
     (folder / "law.json").write_text("[" * 100_000 + "]" * 100_000)
     with pytest.raises(SpecError, match="not a readable law.json|expected a JSON object"):
         load_law(folder)
+
+
+@pytest.mark.parametrize("learning", ["{law: gradient, beta: 300.0}", "{law: gradient, step: steepest}",
+                                      "{law: norm_optimal, qe: 1.0, s: 0.01}"])
+def test_laws_of_issue_13_load_back_to_the_same_update(tmp_path, learning):
+    """Gradient ILC (fixed and steepest step) and norm-optimal in an artifact: the same updates, bit for bit."""
+    from optilc import design, spec
+    from optilc.machine.artifact import law_files
+    from optilc.simulation.loop import TrialRecord
+
+    text = ("name: issue-13-law\nplant: {kind: transfer_function, num: [1.8], den: {roots: [-1, -2, -9.5]}, dt: 1.5}\n"
+            "feedback: {kind: transfer_function, num: [9.55, -3.55], den: [1, 0]}\n"
+            "task: {samples: 60, reference: 'sin(0.16*t) + square(0.2*t)'}\n"
+            f"learning: {learning}\nverify: {{trials: 6}}\n")
+    built = design.build(spec.loads(text))
+    history = built.run()
+    for name, data in law_files(built, history).items():
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_bytes(data if isinstance(data, bytes) else data.encode())
+    artifact = load_law(tmp_path / "law")
+    assert artifact.learn_refusal is None
+    law, workspace = artifact.law, artifact.workspace()
+    for k in range(len(history.trials) - 1):
+        trial = history.trials[k]
+        record = TrialRecord(y=trial.y, e=trial.e_measured, e_measured=trial.e_measured, u_ff=trial.u_ff, u_fb=trial.u_fb)
+        np.testing.assert_array_equal(law.update(workspace, trial.u_ff, trial.e_measured, trial=record),
+                                      history.trials[k + 1].u_ff)

@@ -30,6 +30,7 @@ def _classes() -> dict[str, type]:
     from optilc.laws import (
         ConstrainedNormOptimal,
         FirLaw,
+        Gradient,
         LiftedMatrix,
         NewtonIlc,
         NormOptimal,
@@ -41,13 +42,13 @@ def _classes() -> dict[str, type]:
     )
     from optilc.laws.fit_bounds import FitBounds
 
-    return {cls.__name__: cls for cls in (ConstrainedNormOptimal, FirLaw, LiftedMatrix, NewtonIlc, NormOptimal,
+    return {cls.__name__: cls for cls in (ConstrainedNormOptimal, FirLaw, Gradient, LiftedMatrix, NewtonIlc, NormOptimal,
                                           Parameterised, PreviousFeedback, PType, QFilter, ZeroPhaseLowPass,
                                           FitBounds)}
 
 
 #: The names of the classes a law artifact may hold (built on first use).
-CLASSES = ("ConstrainedNormOptimal", "FirLaw", "FitBounds", "LiftedMatrix", "NewtonIlc", "NormOptimal",
+CLASSES = ("ConstrainedNormOptimal", "FirLaw", "FitBounds", "Gradient", "LiftedMatrix", "NewtonIlc", "NormOptimal",
            "Parameterised", "PreviousFeedback", "PType", "QFilter", "ZeroPhaseLowPass")
 
 
