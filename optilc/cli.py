@@ -430,6 +430,10 @@ def _certificate_progress(certificate, progress) -> None:
         progress(f"certificate: {convergence.method} argument (no lifted model)"
                  if convergence.method != "none" else "certificate: none for this law")
         return
+    if convergence.method == "monotone argument":
+        progress("certificate: the error 2-norm never increases on the design model (steepest step; no iteration "
+                 "matrix, the rate is what the trials show)")
+        return
     nominal = certificate.nominal or convergence
     line = (f"certificate: spectral radius {nominal.spectral_radius:.4g}, max singular value "
             f"{nominal.max_singular_value:.4g} on the design model")

@@ -220,7 +220,9 @@ def test_spec_defaults_and_steepest_through_the_api():
     assert built.law.parameters() == {"beta": 0.5, "step": "fixed", "delay": None}
     steepest = build(loads(SPEC.replace("LEARNING", "{law: gradient, step: steepest}")))
     with pytest.raises(SpecError, match="learning.step"):
-        certify(steepest.law, steepest.problem())
+        steepest.law.linear_model(steepest.problem())  # not a linear map
+    certificate = certify(steepest.law, steepest.problem())  # the monotone-decrease argument instead
+    assert certificate.convergence.method == "monotone argument" and np.isnan(certificate.spectral_radius)
     norms = [np.linalg.norm(trial.e) for trial in steepest.run().trials]
     assert all(b <= a for a, b in zip(norms, norms[1:]))
 
@@ -242,3 +244,28 @@ def test_spec_beta_beyond_the_bound_is_refused_when_the_design_is_built():
     """2/||G||^2 = 548.901 on Example 5.1's 59-sample window (numpy's SVD, test above): 600 is refused."""
     with pytest.raises(SpecError, match=r"learning\.beta: expected 0 < beta < 2/\|\|G\|\|\^2 = 548\.9"):
         build(loads(SPEC.replace("LEARNING", "{law: gradient, beta: 600.0}")))
+
+
+def test_a_steepest_descent_spec_designs_with_the_cli_and_its_certificate_is_the_monotone_argument(tmp_path):
+    """optilc design of `step: steepest` (it exited 2 when the certificate asked for a lifted model)."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    spec = tmp_path / "steepest.yaml"
+    spec.write_text("name: steepest\nplant: {kind: transfer_function, num: [1.8], den: {roots: [-1, -2, -9.5]}, dt: 1.5}\n"
+                    "feedback: {kind: transfer_function, num: [9.55, -3.55], den: [1, 0]}\n"
+                    "task: {samples: 60, reference: 'sin(0.16*t) + square(0.2*t)'}\n"
+                    "learning: {law: gradient, step: steepest}\nverify: {trials: 10}\n")
+    optilc = str(Path(sys.executable).parent / "optilc")
+    made = subprocess.run([optilc, "design", str(spec), "--out", str(tmp_path / "out")], capture_output=True,
+                          text=True, timeout=300)
+    assert made.returncode == 0, made.stderr
+    assert "the error 2-norm never increases on the design model" in made.stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    norms = summary["verification"]["error_norm"]
+    assert all(b <= a for a, b in zip(norms, norms[1:]))  # the argument, seen in the trials
+    assert summary["design"]["certificate"]["spectral_radius"] is None  # not computed, said as such
+    assert summary["review"]["verdict"] == "warn"
+    assert summary["design"]["certificate"]["frequency_view"]["computed"] is False

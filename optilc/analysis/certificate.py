@@ -219,9 +219,35 @@ def _finite(certificate: Certificate) -> Certificate:
     return certificate
 
 
+def _steepest_certificate(law, problem, plant_set) -> Certificate:
+    """Steepest-descent gradient ILC: the monotone-decrease argument, no iteration matrix.
+
+    The step ``beta_k = ||G'e_k||^2 / ||G G'e_k||^2`` minimises the predicted next error norm
+    ``||e_k - beta G G'e_k||`` over beta on the design model, and beta = 0 is a candidate, so
+    ``||e_{k+1}|| <= ||e_k||`` on the model every trial (strictly while ``G'e_k != 0``). The
+    iteration is not a fixed linear map: rho and ||M||_2 are not computed (NaN).
+    """
+    if plant_set is not None:
+        raise SpecError("steepest-descent gradient ILC is certified on the design model only (its step is chosen on "
+                        "it every trial); plant sets need a fixed step", path="uncertainty")
+    workspace = law._workspace(problem, law.delay)
+    lifted = problem.lifted(workspace.delay)
+    result = Convergence(iteration_matrix=None, eigenvalues=np.zeros(0, dtype=complex), spectral_radius=float("nan"),
+                         max_singular_value=float("nan"), transient_peak=float("nan"), domain="error",
+                         method="monotone argument")
+    statement = ("Steepest-descent gradient ILC is not a fixed linear iteration, so no spectral radius or singular value "
+                 "is computed. Its step beta_k = ||G'e||^2 / ||G G'e||^2 minimises the predicted next error 2-norm on "
+                 "the design model, so on the design model the error 2-norm never increases from trial to trial "
+                 "(strictly while G'e != 0). No plant-model mismatch is covered by this argument.")
+    return _single_plant_certificate(law, lifted, result, statement, eta_ranges=scalar_gain_ranges(law, lifted),
+                                     deadbeat=None, condition=float("nan"))
+
+
 def _certify(law, problem, plant_set) -> Certificate:
     if getattr(law, "energy_certificate", False):
         return _energy_certificate(law, problem, plant_set)
+    if getattr(law, "name", "") == "gradient" and getattr(law, "step", "fixed") == "steepest":
+        return _steepest_certificate(law, problem, plant_set)
     if getattr(law, "nonlinear", False):
         if plant_set is not None:
             raise SpecError(f"{law.name} learning is certified locally on the design model only; plant sets "

@@ -74,7 +74,8 @@ def frequency_view(law, problem, *, plants=()) -> FrequencyView:
     """
     from optilc.simulation.problem import LearningProblem
 
-    if getattr(law, "nonlinear", False) or getattr(law, "energy_certificate", False) or problem.loop.nonlinear:
+    if (getattr(law, "nonlinear", False) or getattr(law, "energy_certificate", False) or problem.loop.nonlinear
+            or not getattr(law, "linear", True)):
         return _not_computed("the law or the loop is not linear")
     if problem.ny != 1 or problem.loop.learned_channels != 1:
         return _not_computed("the loop is MIMO (the view is drawn for SISO laws)")

@@ -305,6 +305,11 @@ class Gradient(LearningLaw):
             return None
         return 0.5 if self.beta is None else float(self.beta)
 
+    @property
+    def linear(self) -> bool:
+        """False for the steepest step: beta_k depends on the error, so the update is not a linear map."""
+        return self.step == "fixed"
+
     def init(self, problem) -> Workspace:
         workspace = self._workspace(problem, self.delay)
         operator = window_operator(problem, workspace.delay)

@@ -49,7 +49,7 @@ def assess(history, law, problem) -> Assessment:
     window from the simulated trial-0 error; samples before the window (``t < d``) cannot be
     changed by learning and are carried unchanged.
     """
-    if getattr(law, "nonlinear", False):
+    if getattr(law, "nonlinear", False) or not getattr(law, "linear", True):
         return _assess_on_design_model(history, law, problem)
     delay = law.init(problem).delay
     lifted = problem.lifted(delay)
@@ -85,7 +85,8 @@ def _assessment(history, predicted: np.ndarray, limit: float) -> Assessment:
 
 
 def _assess_on_design_model(history, law, problem) -> Assessment:
-    """A non-linear law (Newton ILC) has no lifted model: its prediction is the design model itself.
+    """A non-linear law (Newton ILC, steepest-descent gradient ILC) has no lifted model: its prediction is the
+    design model itself.
 
     The same law runs the same number of trials on the non-linear design loop (the problem's
     reference and repetitive disturbances, no noise); on the design model the prediction equals

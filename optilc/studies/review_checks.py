@@ -120,6 +120,13 @@ def convergence_findings(certificate) -> list:
                              "composite-energy argument holds under its stated assumptions and the trials check V^j.")]
         return [_finding("convergence", "warn", None, None, "design model",
                          f"{certificate.law} has no convergence certificate: only the trials show what happens.")]
+    if c.method == "monotone argument":
+        return [_finding("convergence", "pass", None, None, "design model",
+                         f"{certificate.law}: the error 2-norm never increases on the design model (the step minimises "
+                         "the predicted next error norm); no iteration matrix, so rho and ||M||_2 are not computed."),
+                _finding("convergence", "warn", None, 1.0, "design model",
+                         "The asymptotic rate was not computed (the iteration is not linear): how fast the error "
+                         "falls is what the trials show.")]
     nominal = certificate.nominal or c
     findings = _proof_pair(nominal.spectral_radius, nominal.max_singular_value, nominal.transient_peak,
                            "design model", signal="input" if c.domain == "input" else "error")
