@@ -19,7 +19,7 @@ from pathlib import Path
 from optilc._version import __version__
 from optilc.errors import DimensionError, InfeasibleDesign, SolverFailure, SpecError
 
-__all__ = ["main"]
+__all__ = ["console", "main"]
 
 EXIT_OK, EXIT_DESIGN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 #: ``--strict``: the design was made but its review's verdict is ``reject``.
@@ -544,5 +544,21 @@ def _generalisation(loaded, built, history, progress, *, allow_dirs=()) -> tuple
     return results
 
 
+def console() -> int:
+    """The console script: :func:`main`, then Ctrl-C and SIGTERM quiet for the interpreter's shutdown.
+
+    A signal that arrives after the command has finished (its output written, its exit code
+    known) would otherwise interrupt Python's finalisation and print a traceback; with the
+    default actions restored the process just ends, as a killed process does.
+    """
+    code = main()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        try:
+            signal.signal(number, signal.SIG_DFL)
+        except ValueError:  # not the main thread
+            pass
+    return code
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(console())
