@@ -19,6 +19,7 @@ from optilc.errors import NumericalFailure, SpecError
 from optilc.laws.base import LearningLaw, LinearLearning, Workspace, shift_back
 from optilc.models import lifted as lifted_model  # DENSE_LIMIT read at call time (tests lower it)
 from optilc.models.lifted import is_long
+from optilc.models.recursions import state_response
 
 __all__ = ["Gradient", "WindowOperator", "frequency_norm", "max_singular_value", "window_operator"]
 
@@ -84,7 +85,7 @@ class WindowOperator:
         n, d = self.window, self.delay
         full = np.zeros((self.samples, self.nu))
         full[:n] = np.asarray(u, dtype=float).reshape(n, self.nu)
-        return simulate(self.A, self.B, self.C, self.D, full)[d:d + n]
+        return state_response(self.A, self.B, self.C, self.D, full)[d:d + n]
 
     def adjoint(self, e: np.ndarray) -> np.ndarray:
         """``H' e`` by a time-reversed simulation of the dual system ``(A', C', B', D')``.
@@ -107,33 +108,12 @@ class WindowOperator:
         n, d = self.window, self.delay
         full = np.zeros((self.samples, self.ny))
         full[d:] = np.asarray(e, dtype=float).reshape(n, self.ny)
-        response = simulate(self.A.T, self.C.T, self.B.T, self.D.T, full[::-1])
+        response = state_response(self.A.T, self.C.T, self.B.T, self.D.T, full[::-1])
         return response[::-1][:n]
 
     def normal(self, u: np.ndarray) -> np.ndarray:
         """``H'H u``: one forward and one adjoint simulation."""
         return self.adjoint(self.apply(u))
-
-
-def simulate(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Response ``y(t) = C x(t) + D u(t)``, ``x(t+1) = A x(t) + B u(t)``, ``x(0) = 0``.
-
-    Parameters
-    ----------
-    u : (N, nu) ndarray
-
-    Returns
-    -------
-    (N, ny) ndarray
-    """
-    samples = u.shape[0]
-    driven = u @ B.T
-    states = np.zeros((samples, A.shape[0]))
-    x = np.zeros(A.shape[0])
-    for t in range(samples - 1):
-        x = A @ x + driven[t]
-        states[t + 1] = x
-    return states @ C.T + u @ D.T
 
 
 def window_operator(problem, delay: int) -> WindowOperator:

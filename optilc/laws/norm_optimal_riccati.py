@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from optilc.models.recursions import linear_recursion
+
 __all__ = ["RiccatiGains", "riccati_gains", "riccati_step"]
 
 
@@ -141,19 +143,6 @@ def riccati_gains(system, *, samples: int, delay: int, qe: float, s: float, r: f
                         window=window, delay=delay, qe=float(qe), s=float(s), r=float(r))
 
 
-def _linear_recursion(matrices: np.ndarray, forcing: np.ndarray) -> np.ndarray:
-    """``z_{j+1} = M_j z_j + f_j`` from ``z_0 = 0`` for j = 0 .. J-1 (one CasADi mapaccum); returns z_1 .. z_J."""
-    import casadi as ca
-
-    count, size, _ = matrices.shape
-    z, m, f = ca.SX.sym("z", size), ca.SX.sym("m", size * size), ca.SX.sym("f", size)
-    step = ca.Function("linear_step", [z, m, f], [ca.reshape(m, size, size) @ z + f])
-    trial = step.mapaccum("linear_trial", count)
-    # CasADi reshapes column-major: pass each M_j transposed so reshape gives M_j itself.
-    columns = np.transpose(matrices, (0, 2, 1)).reshape(count, size * size).T
-    return np.asarray(trial(np.zeros(size), columns, forcing.T)).T
-
-
 def riccati_step(gains: RiccatiGains, e: np.ndarray, u: np.ndarray) -> np.ndarray:
     """The optimal change ``v`` (n, nu) of the window for this trial's error ``e`` (N, ny) and input ``u`` (N, nu).
 
@@ -174,8 +163,8 @@ def riccati_step(gains: RiccatiGains, e: np.ndarray, u: np.ndarray) -> np.ndarra
     forcing = q.copy()
     forcing[:n] -= np.einsum("tij,tj->ti", gains.E, rho)
     # p_t = F_t p_{t+1} + forcing_t backward from p_N = 0: in reversed time a forward recursion.
-    p = _linear_recursion(gains.F[::-1], forcing[::-1])[::-1]   # p_0 .. p_{N-1}
+    p = linear_recursion(gains.F[::-1], forcing[::-1])[::-1]   # p_0 .. p_{N-1}
     p_next = np.vstack([p[1:], np.zeros((1, nx))])[:n]        # p_{t+1}
     k = np.einsum("tij,tj->ti", gains.G_inv, rho) + np.einsum("tij,tj->ti", gains.Z, p_next)
-    x = np.vstack([np.zeros((1, nx)), _linear_recursion(gains.Acl, k @ B.T)[:-1]])  # x_0 .. x_{n-1}
+    x = np.vstack([np.zeros((1, nx)), linear_recursion(gains.Acl, k @ B.T)[:-1]])  # x_0 .. x_{n-1}
     return -np.einsum("tij,tj->ti", gains.K, x) + k
