@@ -6,6 +6,13 @@ model and ``G' e`` a time-reversed simulation of the dual system ``(A', C', B', 
 update costs O(N nx^2) time and O(N) memory whatever the trial length (DESIGN.md numerical
 rules); the dense lifted H is formed only by :meth:`Gradient.linear_model`, for the certificate
 of moderate windows.
+
+The model-free variant (``model_free=True``, SISO LTI loops) measures ``G' e`` instead of
+simulating it: for a SISO LTI map the window matrix H is lower-triangular Toeplitz, so
+``H' = J H J`` with J the time reversal, and ``H' e = J H (J e)`` is the reversed response of the
+plant to the reversed error. One extra experiment per update plays ``u_k + c J e_k`` and
+differences its measured error against trial k's: the reference, the repetitive disturbances and
+the plant's free response cancel, leaving ``-c H J e_k`` (plus the two trials' noise).
 """
 
 from __future__ import annotations
@@ -242,6 +249,15 @@ class Gradient(LearningLaw):
     conservative but for a resonance sharper than the grid; an unstable design map is refused).
     Errors in the null space of H' (possible when ``d`` exceeds the true delay) are not learned.
 
+    With ``model_free=True`` the gradient is measured, not simulated (module docstring): each
+    update runs one probe experiment ``u_k + probe_gain J e_k`` on whatever plant the trials run
+    on (two with the steepest step, whose second probe measures ``H g``), so the law learns from
+    the real plant's H, not the model's; the probes are counted in the History
+    (``History.probes``). On an LTI loop without noise the measured gradient equals ``H' e``
+    exactly, so the law and its certificate on the design model are those of the model-based
+    law; the monotone range is still checked on the design model (the only H known before the
+    first trial). Refused for MIMO and non-linear loops (``H' != J H J`` there).
+
     Steepest descent minimises the predicted next error ``||e_k - beta H H'e_k||^2`` over beta,
     which gives ``||e_{k+1}||^2 = ||e_k||^2 - ||H'e_k||^4 / ||H H'e_k||^2`` on the model: never an
     increase. It costs one extra forward simulation per update and is not linear in e, so it has
@@ -256,12 +272,22 @@ class Gradient(LearningLaw):
     beta: float | None = None
     step: str = "fixed"
     delay: int | None = None
+    model_free: bool = False
+    probe_gain: float = 1.0
     name = "gradient"
 
     @classmethod
     def from_spec(cls, section) -> Gradient:
-        """From a ``learning: {law: gradient, beta, step, delay}`` section."""
-        return cls(beta=section.beta, step=section.step, delay=section.delay)
+        """From a ``learning: {law: gradient, beta, step, delay, model_free, probe_gain}`` section."""
+        return cls(beta=section.beta, step=section.step, delay=section.delay, model_free=section.model_free,
+                   probe_gain=section.probe_gain)
+
+    @property
+    def probes(self) -> int:
+        """Probe experiments per update: 0 (model-based), 1 (model-free fixed), 2 (model-free steepest)."""
+        if not self.model_free:
+            return 0
+        return 1 if self.step == "fixed" else 2
 
     def __post_init__(self):
         if not isinstance(self.step, str) or self.step not in STEPS:
@@ -277,6 +303,11 @@ class Gradient(LearningLaw):
         if self.delay is not None and (isinstance(self.delay, bool) or not isinstance(self.delay, (int, np.integer))
                                        or self.delay < 0):
             raise SpecError(f"expected a non-negative integer or null, got {self.delay!r}", path="learning.delay")
+        if not isinstance(self.model_free, (bool, np.bool_)):
+            raise SpecError(f"expected true or false, got {self.model_free!r}", path="learning.model_free")
+        if isinstance(self.probe_gain, bool) or not isinstance(self.probe_gain, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(self.probe_gain) or self.probe_gain <= 0:
+            raise SpecError(f"expected a positive number, got {self.probe_gain!r}", path="learning.probe_gain")
 
     @property
     def fixed_beta(self) -> float | None:
@@ -292,6 +323,8 @@ class Gradient(LearningLaw):
 
     def init(self, problem) -> Workspace:
         workspace = self._workspace(problem, self.delay)
+        if self.model_free:
+            _check_model_free(problem)
         operator = window_operator(problem, workspace.delay)
         workspace.data["operator"] = operator
         workspace.data["steps"] = []
@@ -303,15 +336,32 @@ class Gradient(LearningLaw):
             workspace.data["norm"] = norm
         return workspace
 
-    def update(self, workspace, u, e, *, trial=None):
+    def update(self, workspace, u, e, *, trial=None, measure=None):
+        """The next input; ``measure(u_probe) -> TrialRecord`` runs a probe experiment (model-free only).
+
+        Raises
+        ------
+        SpecError
+            A model-free law updated without ``measure`` (nothing can run its probe experiment).
+        """
         d, n = workspace.delay, workspace.window
         operator = workspace.data["operator"]
         e_window = shift_back(np.asarray(e, dtype=float), d, n)
-        gradient = operator.adjoint(e_window)
+        if self.model_free:
+            if measure is None:
+                raise SpecError("model-free gradient learning measures G'e with a probe experiment after every trial, "
+                                "and this caller cannot run one (optilc learn does not schedule probe experiments "
+                                "yet); use model_free: false", path="learning.model_free")
+            probe = _Probe(u=np.asarray(u, dtype=float), e=np.asarray(e, dtype=float), delay=d, window=n,
+                           gain=self.probe_gain, measure=measure)
+            gradient = probe.response(e_window[::-1])[::-1]
+        else:
+            gradient = operator.adjoint(e_window)
         if self.step == "fixed":
             beta = self.fixed_beta
         else:
-            beta = _steepest_step(gradient, operator.apply(gradient))
+            image = probe.response(gradient) if self.model_free else operator.apply(gradient)
+            beta = _steepest_step(gradient, image)
         workspace.data["steps"].append(beta)
         u_next = np.array(u, dtype=float, copy=True)
         u_next[:n] += beta * gradient
@@ -337,7 +387,10 @@ class Gradient(LearningLaw):
         return LinearLearning(lifted=lifted, A=self.fixed_beta * H.T)
 
     def parameters(self) -> dict:
-        return {"beta": self.fixed_beta, "step": self.step, "delay": self.delay}
+        parameters = {"beta": self.fixed_beta, "step": self.step, "delay": self.delay}
+        if self.model_free:
+            parameters.update(model_free=True, probe_gain=float(self.probe_gain))
+        return parameters
 
     def state(self, workspace) -> dict | None:
         """``{"beta": beta_k}``: the step that made this trial's input (None before the first update)."""
@@ -367,3 +420,38 @@ def _steepest_step(gradient: np.ndarray, image: np.ndarray) -> float:
         raise NumericalFailure(f"the steepest-descent step ||G'e||^2 / ||G G'e||^2 is {step!r}: the design model "
                                "is beyond float64")
     return step
+
+
+def _check_model_free(problem) -> None:
+    """Refuse the model-free variant where ``H' = J H J`` does not hold (MIMO or non-linear loops)."""
+    if problem.ny != 1 or problem.loop.learned_channels != 1:
+        raise SpecError(f"model-free gradient learning measures G'e as the reversed response to the reversed "
+                        f"error, which holds for SISO loops only; got {problem.loop.learned_channels} learned "
+                        f"channels and {problem.ny} outputs", path="learning.model_free")
+    if problem.loop.nonlinear:
+        raise SpecError("model-free gradient learning needs a linear (LTI) loop: the difference of two trials is "
+                        "H times the probe only then; the design loop is non-linear", path="learning.model_free")
+
+
+@dataclass(frozen=True)
+class _Probe:
+    """One trial's signals and the experiment that measures ``H v`` around it.
+
+    ``response(v)`` plays ``u + gain * v`` (v on the window inputs ``u(0 .. n-1)``) and returns
+    ``-(e_probe - e)(d .. d+n-1) / gain = H v`` (exact on an LTI loop without noise).
+    """
+
+    u: np.ndarray
+    e: np.ndarray
+    delay: int
+    window: int
+    gain: float
+    measure: object
+
+    def response(self, v: np.ndarray) -> np.ndarray:
+        d, n = self.delay, self.window
+        played = np.array(self.u, dtype=float, copy=True)
+        played[:n] += self.gain * np.asarray(v, dtype=float).reshape(n, played.shape[1])
+        record = self.measure(played)
+        change = np.asarray(record.e_measured, dtype=float) - self.e
+        return -change[d:d + n] / self.gain

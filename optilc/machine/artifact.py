@@ -56,6 +56,10 @@ def _learn_support(law) -> str | None:
     if name in ("PdIlc", "Ailc", "AilcBaseline"):
         return (f"the {law.name} law has in-trial dynamics: it runs inside the controller's sample loop, not "
                 "between trials; the artifact holds its learned feed-forward (u_ff.csv) only")
+    if getattr(law, "probes", 0):
+        return ("model-free gradient ILC measures G'e with a probe experiment between trials, and optilc learn does "
+                "not schedule probe experiments yet (one NEXT.csv per trial); the artifact holds its learned "
+                "feed-forward (u_ff.csv) only")
     return None
 
 

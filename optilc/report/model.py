@@ -260,8 +260,11 @@ def _summary_line(certificate, history, review) -> str:
         worst = certificate.convergence
         parts.append(f"over the plant set (worst of {certificate.plants}) spectral radius {worst.spectral_radius:.4g}, "
                      f"||M||_2 {worst.max_singular_value:.4g}")
-    trials = (f"over {len(history.trials) - 1} simulated trials on the design model the error 2-norm went from "
-              f"{history.error_norm[0]:.4g} to {history.error_norm[-1]:.4g}")
+    probes = history.experiments - len(history.trials)
+    trials = (f"over {len(history.trials) - 1} simulated trials"
+              + (f" (and {probes} probe experiments measuring G'e)" if probes else "")
+              + f" on the design model the error 2-norm went from {history.error_norm[0]:.4g} to "
+              f"{history.error_norm[-1]:.4g}")
     rate = None if review is None else next((f for f in review.findings if f.check == "observed_rate"
                                               and f.model == "design model"), None)
     if rate is not None and rate.value is not None:
@@ -347,7 +350,8 @@ def _certificate_summary(certificate) -> dict:
 
 def _run_summary(run: Verification) -> dict:
     h, a = run.history, run.assessment
-    return {
+    probes = {"probe_experiments": h.experiments - len(h.trials)} if h.probes else {}
+    return probes | {
         "active_constraints": _active_constraints(h),
         "plant": run.label,
         "trials": len(h.trials) - 1,

@@ -39,6 +39,9 @@ class History:
     params : tuple of (dict or None)
         ``params[k]``: what the law had learned for trial k beyond u_ff (e.g. ``theta`` of a
         parameterised feed-forward), from ``law.state``; None for laws without such state.
+    probes : tuple of tuple of TrialRecord
+        ``probes[k]``: the probe experiments the law ran after trial k to make trial k+1's input
+        (model-free gradient ILC measures ``G' e`` with one); empty for laws that run none.
     """
 
     t: np.ndarray
@@ -47,6 +50,12 @@ class History:
     law: str
     actual: bool = False
     params: tuple = ()
+    probes: tuple = ()
+
+    @property
+    def experiments(self) -> int:
+        """Every experiment run on the plant: the trials and the probe experiments."""
+        return len(self.trials) + sum(len(probes) for probes in self.probes)
 
     def stack(self, name: str) -> np.ndarray:
         """(trials+1, N, channels) array of one signal (``y``, ``e``, ``u_ff``, ``u_fb``, ...)."""
@@ -184,9 +193,9 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
     channels = loop.learned_channels
     u = np.zeros((samples, channels)) if u0 is None else _as_signal(u0, samples, channels, "u0").copy()
     rng = np.random.default_rng(disturbances.seed)
-    records, params = [], []
-    for k in range(trials + 1):
-        params.append(law.state(workspace) if hasattr(law, "state") else None)
+    records, params, probes = [], [], []
+
+    def experiment(u, k):
         noise, output, inputs = disturbances.trial_signals(rng, samples, loop.ny, loop.nu)
         if user_plant:
             if loop.actuator is not None and loop.structure == "feedforward":
@@ -198,15 +207,29 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
                 reference_rate=reference_rate, reference_acceleration=reference_acceleration, in_trial=in_trial,
                 in_trial_state=None if in_trial is None else law.in_trial_state(workspace))
         _check_finite(record, k, actual is not None, user_plant=user_plant)
+        return record
+
+    for k in range(trials + 1):
+        params.append(law.state(workspace) if hasattr(law, "state") else None)
+        record = experiment(u, k)
         records.append(record)
         if progress:
             print(f"optilc: trial {k:3d}: error norm {np.linalg.norm(record.e):.4e}", file=sys.stderr)
         if k < trials:
+            probed = []
+            extra = {}
+            if getattr(law, "probes", 0):
+                def measure(u_probe, k=k, probed=probed):
+                    probed.append(experiment(u_probe, k))
+                    return probed[-1]
+                extra["measure"] = measure
             with np.errstate(over="ignore", invalid="ignore"):  # a diverging update is refused just below
-                u = law.update(workspace, u, record.e_measured, trial=record)
+                u = law.update(workspace, u, record.e_measured, trial=record, **extra)
+            if "measure" in extra:
+                probes.append(tuple(probed))
             if not np.all(np.isfinite(u)):
                 raise NumericalFailure(f"the {law.name} law's update after trial {k} is not finite (overflow): the "
                                        "learning diverges; a smaller gain, or a law with a convergence certificate")
     t = loop.dt * np.arange(samples)
     return History(t=t, reference=reference, trials=tuple(records), law=law.name,
-                   actual=actual is not None, params=tuple(params))
+                   actual=actual is not None, params=tuple(params), probes=tuple(probes))

@@ -153,6 +153,8 @@ class GradientSpec(SpecModel):
     beta: Positive | None = None
     step: Literal["fixed", "steepest"] = "fixed"
     delay: Delay = None
+    model_free: bool = False
+    probe_gain: Positive = 1.0
 
 
 class InputRange(SpecModel):
