@@ -11,6 +11,7 @@ from optilc.laws.constrained import ConstrainedNormOptimal
 from optilc.laws.fir import FirLaw
 from optilc.laws.gradient import Gradient
 from optilc.laws.lifted_matrix import LiftedMatrix
+from optilc.laws.model_inverse import ModelInverse, QTransfer
 from optilc.laws.newton import NewtonIlc
 from optilc.laws.norm_optimal import NormOptimal
 from optilc.laws.p_type import PreviousFeedback, PType
@@ -18,8 +19,9 @@ from optilc.laws.parameterised import Parameterised
 from optilc.laws.q_filter import QFilter, ZeroPhaseLowPass
 
 __all__ = ["law_class", "Ailc", "AilcBaseline", "ConstrainedLeastSquares", "ConstrainedNormOptimal", "FirLaw", "FitBounds",
-           "FitResult", "Gradient", "LearningLaw", "LiftedMatrix", "LinearLearning", "NewtonIlc", "NormOptimal", "PType",
-           "Parameterised", "PdIlc", "PreviousFeedback", "QFilter", "RobotLaw", "Workspace", "ZeroPhaseLowPass"]
+           "FitResult", "Gradient", "LearningLaw", "LiftedMatrix", "LinearLearning", "ModelInverse", "NewtonIlc",
+           "NormOptimal", "PType", "Parameterised", "PdIlc", "PreviousFeedback", "QFilter", "QTransfer", "RobotLaw",
+           "Workspace", "ZeroPhaseLowPass"]
 
 
 #: Imported on first use (PEP 562): the constrained least squares of parameterised laws imports

@@ -32,24 +32,26 @@ def _classes() -> dict[str, type]:
         FirLaw,
         Gradient,
         LiftedMatrix,
+        ModelInverse,
         NewtonIlc,
         NormOptimal,
         Parameterised,
         PreviousFeedback,
         PType,
         QFilter,
+        QTransfer,
         ZeroPhaseLowPass,
     )
     from optilc.laws.fit_bounds import FitBounds
 
-    return {cls.__name__: cls for cls in (ConstrainedNormOptimal, FirLaw, Gradient, LiftedMatrix, NewtonIlc, NormOptimal,
-                                          Parameterised, PreviousFeedback, PType, QFilter, ZeroPhaseLowPass,
-                                          FitBounds)}
+    return {cls.__name__: cls for cls in (ConstrainedNormOptimal, FirLaw, Gradient, LiftedMatrix, ModelInverse, NewtonIlc,
+                                          NormOptimal, Parameterised, PreviousFeedback, PType, QFilter, QTransfer,
+                                          ZeroPhaseLowPass, FitBounds)}
 
 
 #: The names of the classes a law artifact may hold (built on first use).
-CLASSES = ("ConstrainedNormOptimal", "FirLaw", "FitBounds", "Gradient", "LiftedMatrix", "NewtonIlc", "NormOptimal",
-           "Parameterised", "PreviousFeedback", "PType", "QFilter", "ZeroPhaseLowPass")
+CLASSES = ("ConstrainedNormOptimal", "FirLaw", "FitBounds", "Gradient", "LiftedMatrix", "ModelInverse", "NewtonIlc",
+           "NormOptimal", "Parameterised", "PreviousFeedback", "PType", "QFilter", "QTransfer", "ZeroPhaseLowPass")
 
 
 class _Arrays:
