@@ -414,16 +414,23 @@ class OdePlant:
     def trial_function(self, samples: int):
         """Compiled CasADi function ``(x0, U) -> (X_next, Y)`` over ``samples`` samples (cached).
 
-        ``U`` is (nu, N); ``Y`` is (ny, N) with ``Y[:, k] = output(x(k), u(k))``.
+        ``U`` is (nu, N); ``Y`` is (ny, N) with ``Y[:, k] = output(x(k), u(k))``. A long trial of
+        a fixed-step plant is native code (:func:`optilc.models.compiled.native_function`: when
+        instructions x samples reach its threshold, cached on disk); CVODES stays on the VM.
         """
         import casadi as ca
 
         if samples not in self._trial_functions:
+            from optilc.models.compiled import native_function, trial_work
+
             kind = ca.MX if self.symbolic == "MX" else ca.SX
             x, u = kind.sym("x", self.nx), kind.sym("u", self.nu)
             step = ca.Function(f"{self.name}_sample", [x, u], [self.transition(x, u), self.output(x, u)],
                                ["x", "u"], ["x_next", "y"])
-            self._trial_functions[samples] = step.mapaccum(f"{self.name}_trial", samples)
+            trial = step.mapaccum(f"{self.name}_trial", samples)
+            if self.symbolic != "MX":
+                trial, _ = native_function(trial, work=trial_work(step, samples))
+            self._trial_functions[samples] = trial
         return self._trial_functions[samples]
 
     def simulate(self, u: np.ndarray) -> np.ndarray:

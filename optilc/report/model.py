@@ -246,6 +246,10 @@ def _timings(design, robot) -> list:
         rows.append(["synthesis solver", f"{solve_time:.3g} s"])
     if robot is not None:
         rows.append(["mean time per trial of the primary law", f"{robot.trial_seconds:.3g} s"])
+        compilation = getattr(robot, "compilation", None)
+        if compilation is not None and compilation.native:
+            how = "compiled in this run" if compilation.origin == "compiled" else "loaded from the cache"
+            rows.append([f"native trial function ({how})", f"{compilation.seconds:.3g} s"])
     return rows
 
 

@@ -66,7 +66,7 @@ def robot_summary(design, history, schemes, study) -> dict:
         "integration": {"method": "rk4", "substeps": plant.substeps, "step": check.step, "sample_time": plant.dt,
                         "step_halving_max_change": check.max_change, "tolerance": check.tolerance,
                         "passed": check.passed, "trial_seconds": study.trial_seconds,
-                        "compiled": "CasADi mapaccum (virtual machine, no JIT)"},
+                        "compiled": _compiled_text(study)},
     }
 
 
@@ -183,14 +183,23 @@ def _arm_section(design, laws) -> dict:
                                                   "dwell after arriving (s)"], "rows": motion}])
 
 
+def _compiled_text(study) -> str:
+    """What ran the primary law's trials; the same text on every run on one machine (no path, no time)."""
+    compilation = getattr(study, "compilation", None)
+    if compilation is None:
+        return "CasADi mapaccum (how it ran was not recorded)"
+    return compilation.text
+
+
 def _integration_section(design, study) -> dict:
     plant, check = design.loop.plant, study.step_check
     return section(
         "robot-integration", "Integration and speed",
         paragraphs=[f"RK4 with {plant.substeps} sub-step(s) per {plant.dt * 1e3:g} ms sample (step "
                     f"{check.step * 1e3:g} ms), torques held over the sample; one trial is one call of a CasADi "
-                    f"Function (mapaccum of the loop step over {design.samples} samples, virtual machine, no JIT). "
-                    "The mean time per trial is listed under the run times at the top of the page."],
+                    f"Function (mapaccum of the loop step over {design.samples} samples), run as "
+                    f"{_compiled_text(study)}. The mean time per trial, and whether the native code was compiled "
+                    "in this run or loaded from the cache, are listed under the run times at the top of the page."],
         tables=[{"caption": "Step-halving check (primary law, final trial inputs)",
                  "columns": ["sub-steps", "doubled", "max |q(h) - q(h/2)| (rad)", "tolerance (rad)", "passed"],
                  "rows": [[plant.substeps, 2 * plant.substeps, check.max_change, check.tolerance, check.passed]]}],

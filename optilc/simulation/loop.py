@@ -35,7 +35,9 @@ step sees the plant state (measured joint angles and rates, without noise). Then
 One sample of the loop is a CasADi SX function (MX when the plant integrates with CVODES) of
 ``z = [x_plant; x_controller; u_applied(previous); s]`` and ``w = [u_ff; r; v; d; n]`` (plus
 ``[r'; r'']`` when the feedback or an in-trial term reads them); ``mapaccum`` turns it into one
-compiled function over the whole trial, so there is no Python loop over samples.
+function over the whole trial, so there is no Python loop over samples. A long trial (the arm's
+16,001 samples) is compiled to native code and cached on disk (:mod:`optilc.models.compiled`);
+a short one runs on the CasADi virtual machine, which is faster than compiling it.
 """
 
 from __future__ import annotations
@@ -282,14 +284,34 @@ class TwoDofLoop:
     def trial_function(self, samples: int, in_trial=None):
         """Compiled CasADi function ``(z0, W) -> (Z, OUT)`` over ``samples`` samples (cached).
 
+        Native code when the trial is long enough to pay for the compile and a C compiler works
+        (:func:`optilc.models.compiled.native_function`, cached on disk), else the CasADi virtual
+        machine; :meth:`trial_compilation` says which, and why.
+
         ``W`` is (nu + 3 ny + nu, N) with columns ``[u_ff; r; v; d; n]`` (then ``[r'; r'']`` when
         :meth:`needs_reference_rates`); ``OUT`` is (2 ny + 2 nu + recorded, N) with columns
         ``[y; u_fb; e_measured; u_applied; recorded by the in-trial term]``; the state ``z`` is
         ``[x_plant; x_controller; x_actuator; s]`` (see :meth:`initial_state`).
         """
+        return self._trial(samples, in_trial)[0]
+
+    def trial_compilation(self, samples: int, in_trial=None):
+        """How :meth:`trial_function` runs: a :class:`~optilc.models.compiled.Compilation` (native or VM, why)."""
+        return self._trial(samples, in_trial)[1]
+
+    def _trial(self, samples: int, in_trial=None):
+        """(Function, Compilation) of the trial, built once per (samples, in_trial)."""
         key = (samples, in_trial)
         if key not in self._trial_functions:
-            self._trial_functions[key] = self._step_function(in_trial).mapaccum("loop_trial", samples)
+            from optilc.models.compiled import native_function, trial_work, virtual_machine
+
+            step = self._step_function(in_trial)
+            trial = step.mapaccum("loop_trial", samples)
+            if getattr(self.plant, "symbolic", "SX") == "MX":
+                self._trial_functions[key] = (trial, virtual_machine("the plant integrates with CVODES, which "
+                                                                     "CasADi does not generate C code for"))
+            else:
+                self._trial_functions[key] = native_function(trial, work=trial_work(step, samples))
         return self._trial_functions[key]
 
     def simulate(self, u_ff: np.ndarray, reference: np.ndarray, *,

@@ -172,11 +172,15 @@ class RobotStudy:
         The primary law's last trial repeated with twice the RK4 sub-steps.
     trial_seconds : float
         Mean wall-clock time of one compiled trial of the primary law on the design arm, s.
+    compilation : Compilation or None
+        How the primary law's trial on the design arm ran (:mod:`optilc.models.compiled`):
+        native code, compiled now or loaded from the cache, or the CasADi virtual machine and why.
     """
 
     energies: dict
     step_check: StepCheck
     trial_seconds: float
+    compilation: object | None = None
 
 
 def robot_study(built, history, schemes=None, *, trial_seconds: float) -> RobotStudy:
@@ -186,5 +190,6 @@ def robot_study(built, history, schemes=None, *, trial_seconds: float) -> RobotS
     energies = {law.name: trial_energies(trials, law, built.loop, reference_rate=built.reference_rate,
                                          reference_acceleration=built.reference_acceleration, torque=torque)
                 for law, trials in laws}
+    compilation = built.loop.trial_compilation(built.samples, built.law.in_trial(built.problem()))
     return RobotStudy(energies=energies, step_check=step_halving(built, built.law, history),
-                      trial_seconds=float(trial_seconds))
+                      trial_seconds=float(trial_seconds), compilation=compilation)
