@@ -450,3 +450,41 @@ def test_long_window_bounds_hold_in_the_simulated_trials(example_loop, long_sign
     assert np.abs(history.stack("u")[1:]).max() <= 18.0 + 1e-6
     assert all(state["active"]["u_ff"] > 0 and state["active"]["total"] > 0 for state in history.params[1:])
     assert np.all(np.diff(history.error_norm) <= 1e-9 * history.error_norm[0])
+
+
+# -- the screening solve (SCREENING_EPS) -------------------------------------------------------
+
+def test_screening_then_polish_gives_the_tight_solve(experiment, monkeypatch):
+    """With the screening solve (1e-3, polished, accepted by OSQP's test at eps = 1e-9) every update
+    equals the plain ADMM solve to 1e-9 (SCREENING_EPS patched below eps: one solve at 1e-9), with
+    bounds active; and it takes fewer iterations."""
+    import optilc.laws.constrained_qp as constrained_qp
+
+    law = ConstrainedNormOptimal(**WEIGHTS, u_ff_lower=LOWER, u_ff_upper=UPPER, total_lower=-25.0, total_upper=25.0)
+    screened = experiment(law)
+    monkeypatch.setattr(constrained_qp, "SCREENING_EPS", 0.0)
+    tight = experiment(law)
+    np.testing.assert_allclose(screened.u_ff, tight.u_ff, rtol=0, atol=1e-9 * np.abs(tight.u_ff).max())
+    assert sum(p["active"]["u_ff"] for p in screened.params[1:]) > 0
+    assert sum(p["iterations"] for p in screened.params[1:]) < sum(p["iterations"] for p in tight.params[1:])
+
+
+def test_the_tolerance_test_refuses_residuals_and_wrong_signed_multipliers(problem):
+    """_meets is OSQP's termination test at eps, plus the sign of y: checked on hand-made points of a
+    1-variable QP min (x - 2)^2 s.t. x <= 1 (solution x = 1, y = 2 > 0 on the upper bound)."""
+    from types import SimpleNamespace
+
+    import scipy.sparse as sparse
+
+    qp = ConstrainedNormOptimal(**WEIGHTS, u_ff_lower=LOWER, u_ff_upper=UPPER).init(problem).data["qp"]
+    qp._P, qp._A = sparse.csr_matrix([[2.0]]), sparse.csr_matrix([[1.0]])
+    q, lower, upper = np.array([-4.0]), np.array([-np.inf]), np.array([1.0])
+
+    def meets(x, y):
+        return qp._meets(SimpleNamespace(x=np.array([x]), y=np.array([y])), q, lower, upper, 1e-9)
+
+    assert meets(1.0, 2.0)
+    assert not meets(1.0 + 1e-6, 2.0)    # primal residual 1e-6 > 1e-9 (1 + 1)
+    assert not meets(1.0, 2.0 + 1e-6)    # dual residual
+    assert not meets(0.5, 3.0)           # y > 0 while the upper bound is not active, dual residual 0
+    assert not meets(float("nan"), 2.0)

@@ -22,6 +22,13 @@ if TYPE_CHECKING:
 #: Constraint groups, in the order they are stacked in the QP.
 GROUPS = ("u_ff", "rate", "total")
 
+#: OSQP tolerance of the first, screening solve of every update. ADMM's tail is slow (at
+#: N = 10^4 on a lightly damped loop: about 5000 iterations to 1e-9 against 25 to 100 to
+#: 1e-3), but the polished solution of the screening solve, a KKT solve on the active set OSQP
+#: found, usually meets the law's own tolerance already; it is accepted only when it does, by
+#: OSQP's termination test at ``law.eps`` (:meth:`_QP._meets`), else ADMM continues to ``law.eps``.
+SCREENING_EPS = 1e-3
+
 #: Spec keys of each group (``learning.bounds`` of a ``constrained`` law); messages name these.
 SPEC_KEYS = {"u_ff": "learning.bounds.u_ff", "rate": "learning.bounds.rate",
              "total": "learning.bounds.total"}
@@ -76,11 +83,13 @@ class _QP(ABC):
             blocks.append(self.equality)
         A = sparse.vstack(blocks or [sparse.csr_matrix((0, self.size))], format="csc")
         self.constraints = A.shape[0]
+        self._P, self._A = sparse.csr_matrix(P), sparse.csr_matrix(A)
         lower, upper = self._bounds({group: 0.0 for group in self.groups}, self._zero_rhs())
+        self.screening_eps = max(float(law.eps), SCREENING_EPS)
         self.solver = osqp.OSQP()
         self.solver.setup(sparse.triu(P, format="csc"), np.zeros(self.size), A, lower, upper,
-                          eps_abs=law.eps, eps_rel=law.eps, max_iter=int(law.max_iter), polishing=True,
-                          warm_starting=True, adaptive_rho_interval=25, verbose=False)
+                          eps_abs=self.screening_eps, eps_rel=self.screening_eps, max_iter=int(law.max_iter),
+                          polishing=True, warm_starting=True, adaptive_rho_interval=25, verbose=False)
         self._last_x = self._last_y = None
 
     # -- what a formulation provides ----------------------------------------------------------
@@ -167,7 +176,6 @@ class _QP(ABC):
     def solve(self, u: np.ndarray, e: np.ndarray, base: np.ndarray | None, *, warm: bool) -> _Solution:
         import osqp
 
-        from optilc.laws.qp_support import _silenced_c_stdout
 
         n, d = self.window, self.delay
         qe, s, r = float(self.law.qe), float(self.law.s), float(self.law.r)
@@ -178,12 +186,12 @@ class _QP(ABC):
         rhs = self._equality_rhs(u_window, e_window)
         lower, upper = self._bounds(offsets, rhs)
         start = time.perf_counter()
+        q = self._linear_cost(u_window, e_window)
         if self.constraints:
-            self.solver.update(q=self._linear_cost(u_window, e_window), l=lower, u=upper)
+            self.solver.update(q=q, l=lower, u=upper)
         else:
-            self.solver.update(q=self._linear_cost(u_window, e_window))
-        with _silenced_c_stdout():
-            result = self.solver.solve(raise_error=False)
+            self.solver.update(q=q)
+        result = self._solve_to_tolerance(q, lower, upper)
         elapsed = time.perf_counter() - start
         status_val = result.info.status_val
         if status_val != osqp.SolverStatus.OSQP_SOLVED:
@@ -207,6 +215,54 @@ class _QP(ABC):
         return _Solution(u_window=v.reshape(n, self.nu), objective=objective, active=active,
                          active_indices=indices, status=result.info.status,
                          iterations=int(result.info.iter), solve_time=elapsed, warm_started=warm)
+
+    def _solve_to_tolerance(self, q: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+        """OSQP's result meeting ``law.eps``: the screening solve's when it does, else ADMM on to ``law.eps``.
+
+        The continuation starts from the screening iterate (OSQP keeps it: warm starting), and
+        the iterations reported are those of both solves.
+        """
+        import osqp
+
+        from optilc.laws.qp_support import _silenced_c_stdout
+
+        with _silenced_c_stdout():
+            result = self.solver.solve(raise_error=False)
+        tight = float(self.law.eps)
+        if self.screening_eps <= tight or result.info.status_val != osqp.SolverStatus.OSQP_SOLVED \
+                or self._meets(result, q, lower, upper, tight):
+            return result
+        screened = int(result.info.iter)
+        self.solver.update_settings(eps_abs=tight, eps_rel=tight)
+        try:
+            with _silenced_c_stdout():
+                result = self.solver.solve(raise_error=False)
+        finally:
+            self.solver.update_settings(eps_abs=self.screening_eps, eps_rel=self.screening_eps)
+        result.info.iter = screened + int(result.info.iter)
+        return result
+
+    def _meets(self, result, q: np.ndarray, lower: np.ndarray, upper: np.ndarray, eps: float) -> bool:
+        """OSQP's termination test at ``eps`` (absolute = relative), on the unscaled problem.
+
+        ``||A x - z||_inf <= eps (1 + max(||A x||, ||z||))`` and
+        ``||P x + q + A'y||_inf <= eps (1 + max(||P x||, ||A'y||, ||q||))`` with ``z`` the
+        projection of ``A x`` on ``[l, u]`` (OSQP documentation, "Convergence"), and ``y`` in the
+        normal cone of ``[l, u]`` at ``z`` to ``eps (1 + ||y||)``: a multiplier of the wrong sign
+        (ADMM's iterates never have one, a polish on a wrong active set may) is refused.
+        """
+        x, y = np.asarray(result.x, dtype=float), np.asarray(result.y, dtype=float)
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+            return False
+        Ax, Px, Aty = self._A @ x, self._P @ x, self._A.T @ y
+        z = np.clip(Ax, lower, upper)
+        norm = _inf_norm
+        margin = eps * (1.0 + max(norm(Ax), norm(z)))
+        primal = norm(Ax - z) <= margin
+        dual = norm(Px + q + Aty) <= eps * (1.0 + max(norm(Px), norm(Aty), norm(q)))
+        wrong_sign = np.where(z > lower + margin, np.minimum(y, 0.0), 0.0) \
+            + np.where(z < upper - margin, np.maximum(y, 0.0), 0.0)
+        return primal and dual and norm(wrong_sign) <= eps * (1.0 + norm(y))
 
     def _restart_from_last_solution(self) -> None:
         """After a failed solve, start the next one from the last good solution (or zero)."""
@@ -377,6 +433,10 @@ class _QP(ABC):
 
 
 # -- helpers -------------------------------------------------------------------------------------
+
+def _inf_norm(vector: np.ndarray) -> float:
+    return float(np.max(np.abs(vector))) if vector.size else 0.0
+
 
 def _filled(lower: float | None, upper: float | None, size: int) -> tuple[np.ndarray, np.ndarray]:
     return (np.full(size, -np.inf if lower is None else lower),
