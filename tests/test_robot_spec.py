@@ -231,3 +231,62 @@ def test_robot_design_on_an_actual_arm_and_a_set_of_arms(tmp_path):
     for text in ("Verification on the actual plant", "Verification on plants drawn from the set",
                  "verified by the trials only", "Trial energy V^j"):
         assert text in html, text
+
+
+#: The 3-link arm of designs/robot_ailc_3dof.yaml without its rotor inertia (stiff: Stribeck friction
+#: with vcoul = 0.05 rad/s against the bare links' small inertia), on one 1.5 s move (2,001 samples).
+STIFF_ARM = """
+name: robot-stiff-no-rotor
+plant:
+  kind: planar_manipulator
+  masses: [5.0, 3.0, 1.0]
+  lengths: [0.35, 0.30, 0.20]
+  com: [0.175, 0.15, 0.10]
+  inertia: [0.051, 0.0225, 0.00333]
+  friction:
+    - {fbrk: 4.0, fc: 3.0, f: 2.0, vst: 0.1, vcoul: 0.05}
+    - {fbrk: 3.0, fc: 2.0, f: 1.5, vst: 0.1, vcoul: 0.05}
+    - {fbrk: 1.5, fc: 1.0, f: 0.5, vst: 0.1, vcoul: 0.05}
+  disturbance: ["0.3*sin(0.8*t)", "0.2*sin(1.2*t)", "0.1*sin(2*t)"]
+feedback: {kind: pd, L: [30, 15, 4], a: 10}
+task:
+  dt: 0.001
+  waypoints: [[0.0, 0.0, 0.0], [0.9, -1.8, 0.9]]
+  move_times: [1.5]
+  dwell_times: [0.2, 0.3]
+learning: {law: ailc, beta: 0.5, gamma: 200}
+verify: {trials: 2}
+"""
+
+
+def test_stiff_arm_without_rotor_inertia_chooses_its_sub_steps_and_passes_the_check(tmp_path):
+    """substeps left out (auto): 1 -> 2 and 2 -> 4 change q by more than 1e-5 rad, 4 -> 8 by ~3.5e-7: auto takes 4."""
+    loaded = spec.loads(STIFF_ARM)
+    assert loaded.task.substeps == "auto"
+    built = design.build(loaded)
+    assert built.loop.plant.substeps == 4
+    path = tmp_path / "stiff.yaml"
+    path.write_text(STIFF_ARM, encoding="utf-8")
+    out = tmp_path / "report"
+    assert cli.main(["design", str(path), "--out", str(out), "--quiet"]) == 0
+    integration = json.loads((out / "summary.json").read_text(encoding="utf-8"))["integration"]
+    assert integration["substeps"] == 4 and integration["substeps_auto"] is True
+    assert integration["passed"] is True and integration["step_halving_max_change"] < 1e-5
+    assert "task.substeps: auto" in (out / "report.html").read_text(encoding="utf-8")
+    # The same arm at an explicit single sub-step fails the check (what auto saves the engineer from).
+    from optilc.design.robot import choose_substeps
+
+    with pytest.raises(SpecError, match=r"^task\.substeps: auto: even 1 RK4 sub-steps per sample change q by "
+                                        r"[0-9.e-]+ rad at 2 on trial 0 \(expected < 1e-05 rad\)"):
+        choose_substeps(built.loop, built.law, trajectory=built.trajectory,
+                        input_disturbance=built.disturbances.input, largest=1)
+
+
+@pytest.mark.parametrize("value, pattern", [
+    ("fast", r"^task\.substeps: expected an integer number of RK4 sub-steps 1-1000, or auto, got 'fast'"),
+    (1001, r"^task\.substeps: expected a number >= 1 and <= 1000"),
+    (True, r"^task\.substeps: expected an integer"),
+])
+def test_substeps_is_an_integer_or_auto(value, pattern):
+    with pytest.raises(SpecError, match=pattern):
+        _load(_robot(**{"task.substeps": value}))

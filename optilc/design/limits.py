@@ -280,6 +280,8 @@ def estimate(spec) -> Estimate:
     trials = spec.verify.trials + 1
     robot = spec.plant.kind == "planar_manipulator"
     substeps = spec.task.substeps if robot else getattr(spec.plant, "substeps", 0)
+    if substeps == "auto":  # chosen when built, from 1 up: the estimate counts the first candidate
+        substeps = 1
     per_trial_sample = (SECONDS_PER_SUBSTEP * max(substeps, 1) * max(order / 6, 1.0) if robot or spec.plant.kind == "ode"
                         else SECONDS_PER_SAMPLE_TRIAL * max(channels / 2, 1.0)
                         * max(1.0, order / (FIR_STATES_PER_UNIT if fir else 20)))

@@ -29,10 +29,12 @@ import numpy as np
 
 from optilc.errors import SpecError
 
-__all__ = ["ManipulatorPlant", "PlanarManipulator", "StribeckFriction", "THETA_PER_JOINT"]
+__all__ = ["STEP_TOLERANCE", "THETA_PER_JOINT", "ManipulatorPlant", "PlanarManipulator", "StribeckFriction"]
 
 #: Friction parameters per joint in theta: [sqrt(2e)(Fbrk - Fc), Fc, f].
 THETA_PER_JOINT = 3
+#: Largest change of q (rad) allowed when the integration step is halved (the step-halving check).
+STEP_TOLERANCE = 1e-5
 _SQRT_2E = float(np.sqrt(2.0 * np.e))
 
 

@@ -63,7 +63,9 @@ def robot_summary(design, history, schemes, study) -> dict:
         "task": {"dt": trajectory.dt, "samples": trajectory.samples, "duration": trajectory.duration,
                  "waypoints": trajectory.waypoints, "move_times": trajectory.move_times,
                  "dwell_times": trajectory.dwell_times},
-        "integration": {"method": "rk4", "substeps": plant.substeps, "step": check.step, "sample_time": plant.dt,
+        "integration": {"method": "rk4", "substeps": plant.substeps,
+                        "substeps_auto": getattr(design.spec.task, "substeps", None) == "auto",
+                        "step": check.step, "sample_time": plant.dt,
                         "step_halving_max_change": check.max_change, "tolerance": check.tolerance,
                         "passed": check.passed, "trial_seconds": study.trial_seconds,
                         "compiled": _compiled_text(study)},
@@ -193,9 +195,11 @@ def _compiled_text(study) -> str:
 
 def _integration_section(design, study) -> dict:
     plant, check = design.loop.plant, study.step_check
+    chosen = ("" if getattr(design.spec.task, "substeps", None) != "auto" else
+              " (task.substeps: auto, the smallest of 1, 2, 4, ... whose trial 0 passed the step-halving check)")
     return section(
         "robot-integration", "Integration and speed",
-        paragraphs=[f"RK4 with {plant.substeps} sub-step(s) per {plant.dt * 1e3:g} ms sample (step "
+        paragraphs=[f"RK4 with {plant.substeps} sub-step(s){chosen} per {plant.dt * 1e3:g} ms sample (step "
                     f"{check.step * 1e3:g} ms), torques held over the sample; one trial is one call of a CasADi "
                     f"Function (mapaccum of the loop step over {design.samples} samples), run as "
                     f"{_compiled_text(study)}. The mean time per trial, and whether the native code was compiled "

@@ -55,6 +55,17 @@ class TaskSpec(SpecModel):
     variables: Variables = {}
 
 
+def _substeps(value: Any) -> int | str:
+    """``auto`` or an integer (its range is checked by the field)."""
+    if value == "auto":
+        return value
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise PydanticCustomError("substeps", "expected an integer number of RK4 sub-steps 1-1000, or auto")
+    if not 1 <= value <= 1000:
+        raise PydanticCustomError("substeps", "expected a number >= 1 and <= 1000 (RK4 sub-steps), or auto")
+    return value
+
+
 class RobotTaskSpec(SpecModel):
     """A robot motion: minimum-jerk moves between waypoints (rad) with dwell times (s)."""
 
@@ -62,8 +73,9 @@ class RobotTaskSpec(SpecModel):
     waypoints: Matrix
     move_times: Annotated[tuple[float, ...], BeforeValidator(_number_list)]
     dwell_times: BoundValue = 0.0
-    #: Integration of the arm: RK4 steps per sample (checked by step halving).
-    substeps: Annotated[int, Field(ge=1, le=1000), BeforeValidator(_integer)] = 1
+    #: Integration of the arm: RK4 steps per sample (checked by step halving), or ``auto``: the
+    #: smallest of 1, 2, 4, ... that passes the step-halving check on trial 0 (chosen when built).
+    substeps: Annotated[Union[int, Literal["auto"]], BeforeValidator(_substeps)] = "auto"
     integrator: Literal["rk4"] = "rk4"
 
 

@@ -19,11 +19,10 @@ from functools import lru_cache
 
 import numpy as np
 
+from optilc.models.manipulator import STEP_TOLERANCE  # the check's tolerance (also used by substeps: auto)
+
 __all__ = ["STEP_TOLERANCE", "RobotEnergy", "RobotStudy", "StepCheck", "ideal_learning_input", "robot_study", "step_halving",
            "trial_energies"]
-
-#: Largest change of q (rad) allowed when the integration step is halved.
-STEP_TOLERANCE = 1e-5
 
 
 @dataclass(frozen=True)
