@@ -67,7 +67,8 @@ def test_minimum_phase_inverse_is_exact(example_plant, example_feedback, inversi
 @pytest.mark.parametrize("plant", [NMP, NMP_NEGATIVE], ids=["zero 1.5", "zero -1.8"])
 def test_zpetc_has_zero_phase_and_the_zpetc_magnitude(plant):
     """L(e^jw) P(e^jw) = |1 - z_u e^-jw|^2 / (1 - z_u)^2 (Tomizuka's formula for one real zero z_u outside),
-    real to 1e-9 at every frequency; on the window H L = F_u F_u' / B_u(1)^2 is symmetric positive semi-definite."""
+    real to 1e-9 at every frequency; on the window L H = F_u' F_u / B_u(1)^2 is symmetric positive semi-definite
+    with its largest eigenvalue at most inverse_peak = max of that formula."""
     problem = _problem(_loop(*plant))
     law = model_inverse(problem, inversion="zpetc")
     (z_u,) = law.zeros_uncancelled
@@ -81,30 +82,38 @@ def test_zpetc_has_zero_phase_and_the_zpetc_magnitude(plant):
     # The phase of G L is zero where G L is not zero.
     np.testing.assert_allclose(np.angle(product), 0.0, atol=1e-9)
     H = problem.lifted(law.delay).H
-    HL = H @ law.linear_model(problem).A
-    np.testing.assert_allclose(HL, HL.T, atol=1e-9 * np.max(np.abs(HL)))
-    assert np.min(np.linalg.eigvalsh(0.5 * (HL + HL.T))) > -1e-9
+    LH = law.linear_model(problem).A @ H
+    np.testing.assert_allclose(LH, LH.T, atol=1e-9 * np.max(np.abs(LH)))
+    eigenvalues = np.linalg.eigvalsh(0.5 * (LH + LH.T))
+    assert eigenvalues[0] > -1e-9 and eigenvalues[-1] <= law.inverse_peak * (1 + 1e-9)
+    np.testing.assert_allclose(law.inverse_peak, np.max(expected), rtol=1e-9)
 
 
 @pytest.mark.parametrize("plant", [NMP, NMP_NEGATIVE], ids=["zero 1.5", "zero -1.8"])
-def test_stable_inversion_is_exact_after_its_first_samples(plant):
-    """Stable inversion: H L = I except its first m rows (m = 1 zero outside): those would need the
-    pre-actuation u(t < 0) of the exact non-causal inverse, which the trial does not have. Rows m.. agree to
-    1e-9 of the error (rounding only: the causal factors cancel exactly in lower-triangular Toeplitz algebra
-    and the backward pass starts at rest after the window); L P = 1 at every frequency."""
-    problem = _problem(_loop(*plant))
+def test_stable_inversion_is_exact_away_from_the_ends(plant):
+    """Stable inversion on a 400-sample trial, m = 1 zero outside. L H u = u except near the end: the last m inputs
+    would need the error after the trial, and the difference decays like |z_u|^-(n-t) (|z_u| >= 1.5: below
+    1e-9 of u for t < n - 100). H L e = e except near the start: the exact inverse wants input before the
+    trial (pre-actuation), whose absence leaves the design map's free response, decaying like its slowest pole
+    (0.9 here: 0.9^250 < 1e-11), so rows t >= 250 agree to 1e-9 of e. L P = 1 at every frequency (the
+    infinite trial)."""
+    problem = _problem(_loop(*plant), 400)
     law = model_inverse(problem, inversion="stable")
     m = law.uncancelled.size - 1
     assert m == 1
     H = problem.lifted(law.delay).H
-    e = _error(H.shape[0], seed=1)
-    residual = H @ law.learning_filter(e) - e
-    np.testing.assert_allclose(residual[m:], 0.0, atol=1e-9 * np.max(np.abs(e)))
-    assert np.max(np.abs(residual[:m])) > 1e-3  # the first sample is not inverted
+    n = H.shape[0]
+    x = _error(n, seed=1)
+    input_residual = law.learning_filter(H @ x) - x
+    np.testing.assert_allclose(input_residual[:n - 100], 0.0, atol=1e-9 * np.max(np.abs(x)))
+    assert abs(input_residual[-1] + x[-1]) < 1e-12  # the last input is not learned: L's last row is zero
+    error_residual = H @ law.learning_filter(x) - x
+    np.testing.assert_allclose(error_residual[250:], 0.0, atol=1e-9 * np.max(np.abs(x)))
+    assert np.max(np.abs(error_residual[:m])) > 1e-3  # the start is not inverted
     w = np.linspace(0.0, np.pi, 129)
     np.testing.assert_allclose(law.frequency_response(w) * _symbol(problem, law.delay, w), 1.0, atol=1e-9)
-    # The unlearned first sample: I - H L has the eigenvalue 1 (and 0 for the others).
-    M = np.eye(H.shape[0]) - H @ law.linear_model(problem).A
+    # The unlearned last input: I - L H has the eigenvalue 1.
+    M = np.eye(n) - law.linear_model(problem).A @ H
     assert abs(np.max(np.abs(np.linalg.eigvals(M))) - 1.0) < 1e-9
 
 
@@ -288,3 +297,88 @@ def test_the_c_export_refuses_it_with_what_to_do():
     assert reason is not None and "ModelInverse (model_inverse)" in reason and "optilc learn" in reason
     with pytest.raises(ExportUnsupported, match="model_inverse"):
         update_function(law, law.init(problem))
+
+
+SPEC = """
+name: model-inverse-example-5-1
+plant:      {kind: transfer_function, num: [1.8], den: {roots: [-1, -2, -9.5]}, dt: 1.5}
+feedback:   {kind: transfer_function, num: [9.55, -3.55], den: [1, 0]}
+structure:  STRUCTURE
+task:
+  samples: 60
+  reference: "sin(0.16*t) + square(0.2*t)"
+  disturbance: {output: "0.4*sin(0.96*t)"}
+learning:   LEARNING
+verify:     {trials: 5}
+"""
+
+
+def _spec(learning, structure="feedforward"):
+    from optilc.spec import loads
+
+    return loads(SPEC.replace("LEARNING", learning).replace("STRUCTURE", structure))
+
+
+@pytest.mark.parametrize("structure", ["feedforward", "prefilter"])
+def test_spec_builds_certifies_and_runs(structure):
+    """loads -> build -> certify -> run on Example 5.1's loop: minimum phase, so alpha = 0.5 without Q gives the
+    lifted iteration I - 0.5 I (rho = ||M||_2 = 0.5 to 1e-9) and the error halves every trial."""
+    from optilc.analysis.certificate import certify
+    from optilc.design.builder import build
+
+    built = build(_spec("{law: model_inverse, alpha: 0.5}", structure))
+    law = built.law
+    assert isinstance(law, ModelInverse) and law.at == ("reference" if structure == "prefilter" else "input")
+    assert law.parameters()["inversion"] == "zpetc" and law.q is None
+    certificate = certify(law, built.problem())
+    np.testing.assert_allclose([certificate.spectral_radius, certificate.max_singular_value], 0.5, rtol=1e-9)
+    history = built.run()
+    norms = [np.linalg.norm(trial.e[1:]) for trial in history.trials]
+    np.testing.assert_allclose(np.array(norms[1:]) / np.array(norms[:-1]), 0.5, rtol=1e-6)
+
+
+def test_spec_q_forms_and_apply():
+    from optilc.design.builder import build
+
+    butterworth = build(_spec("{law: model_inverse, q: {cutoff: 0.3}}")).law
+    assert (butterworth.q.cutoff, butterworth.q.order, butterworth.q_apply) == (0.3, 2, "zero_phase")
+    general = build(_spec("{law: model_inverse, q: {num: [0.5, 0.5]}, q_apply: causal, inversion: stable}")).law
+    np.testing.assert_array_equal(general.q.num, [0.5, 0.5])
+    np.testing.assert_array_equal(general.q.den, [1.0])
+    assert (general.q_apply, general.inversion) == ("causal", "stable")
+
+
+@pytest.mark.parametrize(("learning", "structure", "match"), [
+    ("{law: model_inverse, alpha: -1}", "feedforward", "learning.alpha"),
+    ("{law: model_inverse, inversion: exact}", "feedforward", "learning.inversion"),
+    ("{law: model_inverse, q_apply: forward}", "feedforward", "learning.q_apply"),
+    ("{law: model_inverse, at: output}", "feedforward", "learning.at"),
+    ("{law: model_inverse, at: reference}", "feedforward",
+     r"learning\.at: expected 'input' with structure: feedforward .* set structure: prefilter"),
+    ("{law: model_inverse, at: input}", "prefilter", r"learning\.at: expected 'reference' with structure: prefilter"),
+    ("{law: model_inverse, q: {cutoff: 0.3, num: [1.0]}}", "feedforward", r"learning\.q: expected either"),
+    ("{law: model_inverse, q: {}}", "feedforward", r"learning\.q: expected either"),
+    ("{law: model_inverse, q: {order: 3}}", "feedforward", r"learning\.q: expected a cutoff"),
+    ("{law: model_inverse, q: {den: [1.0, -0.5]}}", "feedforward", r"learning\.q: expected num"),
+    ("{law: model_inverse, q: {cutoff: 1.5}}", "feedforward", r"learning\.q\.cutoff"),
+    ("{law: model_inverse, q: {num: [1.0], den: [1.0, -1.5]}}", "feedforward",
+     r"learning\.q\.den: expected a stable Q .* pole at 1\.5"),
+    ("{law: model_inverse, zero_margin: 0.6}", "feedforward", "learning.zero_margin"),
+    ("{law: model_inverse, delay: 1}", "feedforward", "learning.delay"),
+])
+def test_spec_error_paths(learning, structure, match):
+    from optilc.design.builder import build
+
+    with pytest.raises(SpecError, match=match):
+        build(_spec(learning, structure))
+
+
+def test_spec_stable_inversion_of_a_zero_on_the_unit_circle_is_refused_naming_the_zero():
+    from optilc.design.builder import build
+    from optilc.spec import loads
+
+    text = ("name: circle\nplant: {kind: transfer_function, num: [1, 1], den: [1, -0.5, 0], domain: discrete, "
+            "dt: 0.1}\ntask: {samples: 30, reference: 'sin(t)'}\nlearning: {law: model_inverse, inversion: stable}\n")
+    with pytest.raises(SpecError, match=r"learning\.inversion: stable inversion needs .* zero at -1 \(\|z\| = 1\)"):
+        build(loads(text))
+    assert build(loads(text.replace("inversion: stable", "inversion: zpetc"))).law.zeros_uncancelled.size == 1

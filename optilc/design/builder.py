@@ -183,7 +183,8 @@ def _prefilter(spec):
 
 def _synthesised(learning) -> bool:
     """Laws whose gains come from a convex program (or a closed form) on the design model or set."""
-    return learning.law in ("robust_eta", "target", "fir") or (learning.law == "lifted" and learning.structure is not None)
+    return (learning.law in ("robust_eta", "target", "fir", "model_inverse")
+            or (learning.law == "lifted" and learning.structure is not None))
 
 
 def synthesise_law(learning, *, loop: TwoDofLoop, plant_set, samples: int):
@@ -197,6 +198,8 @@ def synthesise_law(learning, *, loop: TwoDofLoop, plant_set, samples: int):
     from optilc.simulation.problem import LearningProblem
 
     nominal = LearningProblem(loop=loop, samples=samples)
+    if learning.law == "model_inverse":  # the inverse of the design map only (no delay key: it is the map's own)
+        return _model_inverse(learning, nominal), None
     delay = nominal.relative_degree if learning.delay is None else learning.delay
     covered = [] if plant_set is None else [LearningProblem(loop=other, samples=samples) for other in plant_set.covered]
     problems = [nominal, *covered]
@@ -239,6 +242,21 @@ def synthesise_law(learning, *, loop: TwoDofLoop, plant_set, samples: int):
                             taps_after=learning.taps_after, frequencies=learning.frequencies, q_filter=q)
         return FirLaw(taps=np.asarray(result.taps), taps_before=result.taps_before, q=q, delay=learning.delay), result
     raise SpecError(f"unknown synthesised law {law_name!r}", path="learning.law")
+
+
+def _model_inverse(learning, problem):
+    """The model-inverse law of a ``learning: {law: model_inverse, ...}`` section, factored on the design loop."""
+    from optilc.laws.model_inverse import QTransfer, model_inverse
+
+    q = None
+    if learning.q is not None:
+        section = learning.q
+        if section.cutoff is not None:
+            q = QTransfer.butterworth(section.cutoff, 2 if section.order is None else section.order)
+        else:
+            q = QTransfer(num=section.num, den=(1.0,) if section.den is None else section.den)
+    return model_inverse(problem, alpha=learning.alpha, inversion=learning.inversion, q=q, q_apply=learning.q_apply,
+                         at=learning.at, zero_margin=learning.zero_margin)
 
 
 def _check_law(law: LearningLaw, loop: TwoDofLoop, samples: int, *, reference: np.ndarray | None = None,

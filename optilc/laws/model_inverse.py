@@ -24,17 +24,28 @@ unstable factor backward in time over the trial (its poles ``1/z_i`` are inside 
 in reversed time), so ``L G = 1`` at every frequency of the infinite trial.
 
 The update applies everything as filters, O(N), never an N x N matrix (DESIGN.md numerical rules):
-first the anti-causal part on the window error (zero beyond the window), then the causal
-``A / B_s`` from rest (``scipy.signal.lfilter``), then Q, forward (``causal``) or backward then
-forward (``zero_phase``, lifted ``T T'``, magnitude ``|Q|^2``), from rest.
+first the causal ``A / B_s`` on the window error from rest (``scipy.signal.lfilter``), then the
+anti-causal part on its output (zero beyond the window), then Q, forward (``causal``) or backward
+then forward (``zero_phase``, lifted ``T T'``, magnitude ``|Q|^2``), from rest.
 
-**What that gives on the finite window** (lower-triangular Toeplitz matrices commute, so the
-causal factors cancel exactly): ZPETC ``H L = F_u F_u' / B_u(1)^2`` with ``F_u`` the banded
-lower-triangular Toeplitz matrix of ``B_u``: symmetric positive semi-definite, the lifted twin of the
-zero phase; stable inversion ``H L = I`` except in its first ``m`` rows (``m`` the number of
-factors in B_u): the exact inverse wants input before the trial starts (pre-actuation), so the
-first ``m`` window samples of the error are not learned, and the lifted spectral radius of
-``I - alpha H L`` is exactly 1 (their error stays near its trial-0 value).
+**What that gives on the finite window.** Lower-triangular Toeplitz matrices commute, so the causal
+factors cancel exactly in ``L H``:
+
+- ZPETC: ``L H = F_u' F_u / B_u(1)^2``, ``F_u`` the banded lower-triangular Toeplitz matrix of
+  ``B_u``: symmetric positive semi-definite, the lifted twin of the zero phase. The input iteration
+  ``I - alpha L H`` has the eigenvalues ``1 - alpha lambda_i``, ``lambda_i`` between
+  ``sigma_min(F_u)^2 / B_u(1)^2`` and ``max_w |B_u(e^jw)|^2 / B_u(1)^2`` (:attr:`ModelInverse.inverse_peak`),
+  so ``0 < alpha < 2 / inverse_peak`` is needed (a zero outside on the negative real axis, a
+  sampling zero, gives a peak of 1; one on the positive axis amplifies: ``z_u = 1.5`` gives 25).
+  ``sigma_min(F_u)`` falls like ``|z_u|^-n``: one direction, concentrated at the end of the trial
+  and alternating for a negative zero, is learned arbitrarily slowly (the spectral radius tends to
+  1 as N grows) unless the Q-filter removes it.
+- stable inversion: ``L H = I`` except in its last ``m`` rows (``m`` the number of factors in B_u;
+  their inverse needs the error after the trial) and rows near them (a difference decaying like
+  ``|z_u|^-(n-t)``); ``H L = I`` away from the start (the exact inverse wants input before the trial,
+  pre-actuation; the difference decays like the design map's impulse response). The last ``m``
+  inputs are not learned, so the lifted spectral radius of ``I - alpha L H`` is exactly 1 and the
+  error converges to a non-zero limit on the design model.
 """
 
 from __future__ import annotations
@@ -198,7 +209,7 @@ class ModelInverse(LearningLaw):
 
     Notes
     -----
-    Lifted (dense, :meth:`linear_model`): ``A = alpha T_c U`` with ``T_c`` the lower-triangular
+    Lifted (dense, :meth:`linear_model`): ``A = alpha U T_c`` with ``T_c`` the lower-triangular
     Toeplitz matrix of ``A / B_s`` and ``U`` the anti-causal part (ZPETC: ``F_u' / B_u(1)^2``;
     stable: the upper-triangular Toeplitz matrix of ``1 / B_u`` expanded in powers of z),
     ``Q = T`` or ``T T'``. :meth:`frequency_response` gives ``alpha L(e^jw)`` with the delay
@@ -256,6 +267,18 @@ class ModelInverse(LearningLaw):
         return float(np.sum(self.uncancelled))
 
     @property
+    def inverse_peak(self) -> float:
+        """``max_w L(e^jw) P(e^jw) / alpha`` on the design model: ``max_w |B_u|^2 / B_u(1)^2`` (ZPETC), else 1.
+
+        The largest eigenvalue of ``L H / alpha`` is at most this, so ``alpha < 2 / inverse_peak`` keeps the
+        input iteration without Q inside the unit circle (ZPETC).
+        """
+        if self.uncancelled.size == 1 or self.inversion == "stable":
+            return 1.0
+        w = np.linspace(0.0, np.pi, 4097)
+        return float(np.max(np.abs(_poly(self.uncancelled, np.exp(-1j * w))) ** 2) / self.dc_factor ** 2)
+
+    @property
     def zeros_cancelled(self) -> np.ndarray:
         """Zeros of the design map the causal part inverts (complex)."""
         return np.roots(self.denominator) if self.denominator.size > 1 else np.zeros(0, dtype=complex)
@@ -266,25 +289,27 @@ class ModelInverse(LearningLaw):
         return np.roots(self.uncancelled) if self.uncancelled.size > 1 else np.zeros(0, dtype=complex)
 
     def learning_filter(self, error: np.ndarray) -> np.ndarray:
-        """``alpha L x`` on a window signal ``x`` (n,), zero outside the window; O(n) filters, no matrix."""
+        """``alpha L x`` on a window signal ``x`` (n,), zero outside the window; O(n) filters, no matrix.
+
+        The causal part ``A / B_s`` runs first, from rest; then the anti-causal part on its output, taken as
+        zero beyond the window, so that ``L H = U F_u`` exactly (the causal factors cancel in
+        lower-triangular Toeplitz algebra).
+        """
         from scipy.signal import lfilter
 
-        x = np.asarray(error, dtype=float).reshape(-1)
+        x = lfilter(self.numerator, self.denominator, np.asarray(error, dtype=float).reshape(-1))
         n, m = x.size, self.uncancelled.size - 1
-        scale = self.alpha
-        if m > 0 and self.inversion == "zpetc":
-            # B_u(z) x: w(t) = sum_k bu_k x(t + k), x zero beyond the window.
-            w = np.convolve(x, self.uncancelled[::-1])[m:m + n]
-            scale = scale / self.dc_factor ** 2
-        elif m > 0:
-            # 1/B_u(z^-1) = z^m / (bu_m + bu_{m-1} z + ... + bu_0 z^m): stable backward in time (poles 1/z_i),
-            # then the advance z^m; the backward recursion starts at rest after the window.
-            backward = lfilter([1.0], self.uncancelled[::-1], x[::-1])[::-1]
-            w = np.zeros(n)
-            w[:n - m] = backward[m:]
-        else:
-            w = x
-        return scale * lfilter(self.numerator, self.denominator, w)
+        if m == 0:
+            return self.alpha * x
+        if self.inversion == "zpetc":
+            # B_u(z) x / B_u(1)^2: w(t) = sum_k bu_k x(t + k), x zero beyond the window.
+            return (self.alpha / self.dc_factor ** 2) * np.convolve(x, self.uncancelled[::-1])[m:m + n]
+        # 1/B_u(z^-1) = z^m / (bu_m + bu_{m-1} z + ... + bu_0 z^m): stable backward in time (poles 1/z_i), then
+        # the advance z^m; the backward recursion starts at rest after the window.
+        backward = lfilter([1.0], self.uncancelled[::-1], x[::-1])[::-1]
+        w = np.zeros(n)
+        w[:n - m] = backward[m:]
+        return self.alpha * w
 
     def frequency_response(self, frequencies: np.ndarray) -> np.ndarray:
         """``alpha L(e^jw)`` at ``frequencies`` (rad/sample), the delay removed: complex (F,).
@@ -309,7 +334,7 @@ class ModelInverse(LearningLaw):
         return self.q.response(frequencies, zero_phase=self.q_apply == "zero_phase")
 
     def learning_matrix(self, samples: int) -> np.ndarray:
-        """(samples, samples) dense ``alpha L`` on a window (analysis of moderate windows only)."""
+        """(samples, samples) dense ``alpha L = alpha U T_c`` on a window (analysis of moderate windows only)."""
         n, m = samples, self.uncancelled.size - 1
         causal = toeplitz_blocks(_impulse(self.numerator, self.denominator, n)[:, None, None], n)
         if m == 0:
@@ -318,11 +343,11 @@ class ModelInverse(LearningLaw):
             taps = np.zeros(n)
             taps[:min(m + 1, n)] = self.uncancelled[:n]
             banded = toeplitz_blocks(taps[:, None, None], n)
-            return (self.alpha / self.dc_factor ** 2) * causal @ banded.T
-        # X[t, j] = r_{j - t - m}, r the impulse response of 1 / (bu_m + ... + bu_0 s) (backward in time).
+            return (self.alpha / self.dc_factor ** 2) * banded.T @ causal
+        # U[t, j] = r_{j - t - m}, r the impulse response of 1 / (bu_m + ... + bu_0 s) (backward in time).
         reversed_impulse = _impulse(np.array([1.0]), self.uncancelled[::-1], n)
         backward = toeplitz_blocks(reversed_impulse[:, None, None], n, offset=-m)
-        return self.alpha * causal @ backward.T
+        return self.alpha * backward.T @ causal
 
     # -- the law interface --------------------------------------------------------------------------
 
@@ -371,7 +396,7 @@ class ModelInverse(LearningLaw):
                 "q": None if self.q is None else self.q.describe(), "q_apply": self.q_apply if self.q else None,
                 "q_cutoff": None if self.q is None else self.q.cutoff,
                 "q_order": None if self.q is None else self.q.order,
-                "zero_margin": self.zero_margin,
+                "zero_margin": self.zero_margin, "inverse_peak": self.inverse_peak,
                 "zeros_cancelled": pairs(self.zeros_cancelled), "zeros_uncancelled": pairs(self.zeros_uncancelled)}
 
 

@@ -1,7 +1,7 @@
 """Spec sections of the learning laws, one per ``law``.
 
 Fixed and synthesised gains (p_type, previous_feedback, q_filter, lifted, robust_eta, target,
-fir), norm-optimal and constrained updates, parameterised feed-forward, Newton ILC and the
+fir), norm-optimal, gradient, model-inverse and constrained updates, parameterised feed-forward, Newton ILC and the
 robot laws (pd_ilc, ailc, ailc_baseline), and the union :data:`LearningSpec` of them all.
 """
 
@@ -25,12 +25,14 @@ from optilc.spec.fields import (
     _gain,
     _integer,
     _number,
+    _number_list,
 )
 from optilc.spec.regressors import BoundsSpec, RegressorSpec
 
 __all__ = [
     "AilcBaselineSpec", "AilcSpec", "ConstrainedSpec", "ConstraintSpec", "FirSpec", "GradientSpec", "InputRange", "LiftedSpec",
-    "NewtonSpec", "NormOptimalSpec", "PTypeSpec", "ParameterisedSpec", "PdIlcSpec", "PreviousFeedbackSpec",
+    "ModelInverseQSpec", "ModelInverseSpec", "NewtonSpec", "NormOptimalSpec", "PTypeSpec", "ParameterisedSpec",
+    "PdIlcSpec", "PreviousFeedbackSpec",
     "QFilterOptions", "QFilterSpec", "RobustEtaSpec", "TargetDesignSpec", "TargetSpec_",
 ]
 
@@ -157,6 +159,40 @@ class GradientSpec(SpecModel):
     probe_gain: Positive = 1.0
 
 
+class ModelInverseQSpec(SpecModel):
+    """Q of the model-inverse law: a Butterworth low-pass ``{cutoff, order}`` or ``{num, den}`` in powers of z^-1."""
+
+    cutoff: Annotated[float, Field(gt=0, lt=1), BeforeValidator(_number)] | None = None
+    order: Annotated[int, Field(ge=1, le=10), BeforeValidator(_integer)] | None = None
+    num: Annotated[tuple[float, ...], Field(min_length=1), BeforeValidator(_number_list)] | None = None
+    den: Annotated[tuple[float, ...], Field(min_length=1), BeforeValidator(_number_list)] | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self):
+        butterworth = self.cutoff is not None or self.order is not None
+        transfer = self.num is not None or self.den is not None
+        if butterworth == transfer:
+            raise PydanticCustomError("q", "expected either {{cutoff, order}} (a Butterworth low-pass) or {{num, den}} "
+                                      "(a transfer function in powers of z^-1), not both and not neither")
+        if butterworth and self.cutoff is None:
+            raise PydanticCustomError("q", "expected a cutoff (fraction of the Nyquist frequency) with order")
+        if transfer and self.num is None:
+            raise PydanticCustomError("q", "expected num (the numerator in powers of z^-1) with den")
+        return self
+
+
+class ModelInverseSpec(SpecModel):
+    """u_{k+1} = Q (u_k + alpha L e_k), L the ZPETC or stable inverse of the design map (SISO)."""
+
+    law: Literal["model_inverse"]
+    alpha: Positive = 1.0
+    inversion: Literal["zpetc", "stable"] = "zpetc"
+    q: ModelInverseQSpec | None = None
+    q_apply: Literal["zero_phase", "causal"] = "zero_phase"
+    at: Literal["input", "reference"] | None = None
+    zero_margin: Annotated[float, Field(gt=0, lt=0.5), BeforeValidator(_number)] = 0.01
+
+
 class InputRange(SpecModel):
     lower: Number | None = None
     upper: Number | None = None
@@ -245,6 +281,6 @@ class NewtonSpec(SpecModel):
 
 
 LearningSpec = Annotated[Union[PTypeSpec, PreviousFeedbackSpec, QFilterSpec, LiftedSpec, RobustEtaSpec,
-                               TargetSpec_, FirSpec, NormOptimalSpec, GradientSpec, ConstrainedSpec, ParameterisedSpec,
-                               NewtonSpec, PdIlcSpec, AilcSpec, AilcBaselineSpec],
+                               TargetSpec_, FirSpec, NormOptimalSpec, GradientSpec, ModelInverseSpec, ConstrainedSpec,
+                               ParameterisedSpec, NewtonSpec, PdIlcSpec, AilcSpec, AilcBaselineSpec],
                          Field(discriminator="law")]

@@ -17,7 +17,8 @@ __all__ = ["Finding", "Thresholds", "chatter_findings", "convergence_findings", 
 
 
 #: Laws that invert the design map (their input follows its zeros).
-INVERTING_LAWS = frozenset({"lifted", "norm_optimal", "constrained", "target", "fir", "newton", "parameterised"})
+INVERTING_LAWS = frozenset({"lifted", "norm_optimal", "constrained", "target", "fir", "newton", "parameterised",
+                            "model_inverse"})
 #: SISO laws with one gain per sample, whose iteration I - H A has the eigenvalues 1 - lambda(H A).
 PER_SAMPLE_LAWS = frozenset({"p_type", "robust_eta"})
 
