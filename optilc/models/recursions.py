@@ -8,6 +8,8 @@ its adjoint without forming a lifted matrix (DESIGN.md numerical rules).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 __all__ = ["linear_recursion", "state_response"]
@@ -25,12 +27,8 @@ def linear_recursion(matrices: np.ndarray, forcing: np.ndarray) -> np.ndarray:
     -------
     (J, n) ndarray
     """
-    import casadi as ca
-
     count, size, _ = matrices.shape
-    z, m, f = ca.SX.sym("z", size), ca.SX.sym("m", size * size), ca.SX.sym("f", size)
-    step = ca.Function("linear_step", [z, m, f], [ca.reshape(m, size, size) @ z + f])
-    trial = step.mapaccum("linear_trial", count)
+    trial = _linear_trial(size, count)
     # CasADi reshapes column-major: pass each M_j transposed so reshape gives M_j itself.
     columns = np.transpose(matrices, (0, 2, 1)).reshape(count, size * size).T
     return np.asarray(trial(np.zeros(size), columns, forcing.T)).T.reshape(count, size)
@@ -49,13 +47,39 @@ def state_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, u
     -------
     (N, ny) ndarray
     """
-    import casadi as ca
-
     samples, nx = u.shape[0], A.shape[0]
     if nx == 0 or samples < 2:
         return u @ D.T
-    x, v = ca.SX.sym("x", nx), ca.SX.sym("v", B.shape[1])
-    step = ca.Function("state_step", [x, v], [ca.DM(A) @ x + ca.DM(B) @ v])
-    trial = step.mapaccum("state_trial", samples - 1)
-    states = np.vstack([np.zeros((1, nx)), np.asarray(trial(np.zeros(nx), u[:-1].T)).T.reshape(samples - 1, nx)])
+    nu = B.shape[1]
+    trial = _state_trial(nx, nu, samples - 1)
+    # A and B enter as the step's constant inputs (column-major vectors), repeated over the trial.
+    states = trial(np.zeros(nx), u[:-1].T, np.asarray(A, dtype=float).reshape(-1, order="F"),
+                   np.asarray(B, dtype=float).reshape(-1, order="F"))
+    states = np.vstack([np.zeros((1, nx)), np.asarray(states).T.reshape(samples - 1, nx)])
     return states @ C.T + u @ D.T
+
+
+#: Compiled recursions kept (one per shape and length): building a mapaccum costs tens of ms,
+#: and a long-trial design asks for the same one in every update.
+CACHED_FUNCTIONS = 32
+
+
+@lru_cache(maxsize=CACHED_FUNCTIONS)
+def _linear_trial(size: int, count: int):
+    """``(z_0, M columns, f columns) -> z_1 .. z_J`` for ``count`` steps of size ``size``."""
+    import casadi as ca
+
+    z, m, f = ca.SX.sym("z", size), ca.SX.sym("m", size * size), ca.SX.sym("f", size)
+    step = ca.Function("linear_step", [z, m, f], [ca.reshape(m, size, size) @ z + f])
+    return step.mapaccum("linear_trial", count)
+
+
+@lru_cache(maxsize=CACHED_FUNCTIONS)
+def _state_trial(nx: int, nu: int, count: int):
+    """``(x_0, u columns, vec A, vec B) -> x_1 .. x_J``, A and B the same at every step."""
+    import casadi as ca
+
+    x, v = ca.SX.sym("x", nx), ca.SX.sym("v", nu)
+    a, b = ca.SX.sym("a", nx * nx), ca.SX.sym("b", nx * nu)
+    step = ca.Function("state_step", [x, v, a, b], [ca.reshape(a, nx, nx) @ x + ca.reshape(b, nx, nu) @ v])
+    return step.mapaccum("state_trial", count)
