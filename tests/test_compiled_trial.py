@@ -239,3 +239,22 @@ def test_an_ode_plant_trial_is_native_above_the_threshold_and_equal_to_the_vm(mo
     native = plant.simulate(u)
     assert plant.trial_function(500).is_a("External")
     np.testing.assert_allclose(native, on_vm, rtol=0, atol=1e-12)
+
+
+def test_call_samples_reads_and_writes_numpy_memory_and_equals_a_plain_call():
+    from optilc.models.compiled import call_samples
+
+    trial, (x0, u) = _trial(), _inputs()
+    x_next, y = call_samples(trial, x0, u.T)  # u as (N, 1): one row per sample
+    plain = _values(trial)
+    assert x_next.shape == (400, 2) and y.shape == (400, 1)
+    assert np.array_equal(x_next, plain[0].T) and np.array_equal(y, plain[1].T)
+    # A sparse output falls back to the plain call, with the same layout.
+    x = ca.SX.sym("x", 2)
+    sparse = ca.Function("sparse", [x], [ca.diag(x)])
+    (out,) = call_samples(sparse, np.array([1.0, 2.0]))
+    np.testing.assert_array_equal(out, np.diag([1.0, 2.0]))
+    with pytest.raises(ValueError, match=r"pendulum_trial: input 1 expects \(1, 400\) values, got shape \(399,\)"):
+        call_samples(trial, x0, u[0, :399])
+    with pytest.raises(ValueError, match="pendulum_trial: expected 2 inputs, got 1"):
+        call_samples(trial, x0)

@@ -2,8 +2,8 @@
 
 A whole-trial CasADi Function (a ``mapaccum`` of one sample over N samples) runs on CasADi's
 virtual machine at roughly 6 ns per instruction of the sample; compiled to native code it runs
-10-16x faster (the 3-link arm of ``designs/robot_ailc_3dof.yaml``, 16,001 samples: 0.44 s ->
-0.04 s; bit-identical outputs, since ``-O1`` without ``-ffast-math`` keeps IEEE arithmetic in
+6-16x faster (the 3-link arm of ``designs/robot_ailc_3dof.yaml``, 16,001 samples: 0.27-0.44 s
+-> 0.04 s; bit-identical outputs, since ``-O1`` without ``-ffast-math`` keeps IEEE arithmetic in
 the order CasADi writes it). :func:`native_function` does this:
 
 1. generate the function's C source (``casadi.CodeGenerator``, a few ms);
@@ -27,11 +27,12 @@ Short trials stay on the virtual machine without a word: a compile costs 0.4-1.5
 a 300-sample loop holding a large constant matrix), which a trial pays back only when the VM
 would take a fair fraction of that, so a function is compiled only when ``work`` (instructions of
 one sample x samples) reaches :data:`NATIVE_MIN_WORK` (1e7, about 60-160 ms of VM per call).
-Measured here (compile, VM, native per call): the 3-link arm, 4e3 x 16,001 = 6.4e7: 0.4-0.6 s,
-410-520 ms, 41-78 ms (compiled); the 1-link arm of ``designs/stribeck_1dof_pdilc.yaml``,
-414 x 5,001 = 2.1e6: 0.45 s, 33 ms, 8 ms (VM: ~35 trials a design save ~0.9 s, about twice the
-compile, and the test suite builds many such loops once each); ``designs/fir_long_trial.yaml``,
-43 x 2,000: 0.36 s, 4.5 ms, 0.8 ms (VM). The textbook linear loops (tens of instructions x tens
+Measured here (compile, VM, native per call; the loop step is common-subexpression
+eliminated, ``ca.cse``): the 3-link arm, 2.1e3 x 16,001 = 3.4e7: 0.7-0.8 s, 0.3-0.6 s,
+40-90 ms (compiled); the 1-link arm of ``designs/stribeck_1dof_pdilc.yaml``, 380 x 5,001 =
+1.9e6: ~0.45 s, ~30 ms, 8 ms (VM: ~35 trials a design save ~0.8 s, less than twice the compile,
+and the test suite builds many such loops once each); ``designs/fir_long_trial.yaml``, 43 x
+2,000: 0.36 s, 4.5 ms, 0.8 ms (VM). The textbook linear loops (tens of instructions x tens
 to hundreds of samples) never reach it.
 """
 
@@ -49,7 +50,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["COMPILER", "FLAGS", "NATIVE_MIN_WORK", "Compilation", "cache_dir", "native_function",
+__all__ = ["COMPILER", "FLAGS", "NATIVE_MIN_WORK", "Compilation", "cache_dir", "call_samples", "native_function",
            "trial_work", "virtual_machine"]
 
 #: The C compiler (``$CC`` overrides it); ``cc`` is gcc or clang on every Unix here.
@@ -112,6 +113,51 @@ def virtual_machine(reason: str) -> Compilation:
 def trial_work(step, samples: int) -> int:
     """Instructions of one sample ``step`` (a CasADi Function) times ``samples``: what a trial costs the VM."""
     return int(step.n_instructions()) * int(samples)
+
+
+def call_samples(function, *arguments):
+    """Call ``function`` on numpy arrays without converting them to CasADi matrices (its buffer interface).
+
+    A (rows, N) input or output of a trial function is dense and column-major in CasADi: in
+    numpy that is an (N, rows) C-contiguous array, one row per sample, which is how the loop
+    stacks its signals. Converting 16,001 x 21 values to a ``DM`` and the outputs back costs
+    ~100 ms here, more than the native trial itself (35-45 ms); ``Function.buffer`` reads and
+    writes the numpy memory directly. The values are the same as a plain call's, bit for bit.
+
+    Parameters
+    ----------
+    function : casadi.Function
+        With dense inputs and outputs (else it is called the plain way).
+    *arguments : ndarray
+        Input i as an (N, rows) array (a vector as (rows,)): the transpose of CasADi's shape.
+
+    Returns
+    -------
+    list of ndarray
+        Output i as an (N, rows) array (the transpose of CasADi's (rows, N)).
+    """
+    import numpy as np
+
+    if len(arguments) != function.n_in():
+        raise ValueError(f"{function.name()}: expected {function.n_in()} inputs, got {len(arguments)}")
+    inputs = [np.ascontiguousarray(a, dtype=float) for a in arguments]
+    for i, a in enumerate(inputs):
+        if a.size != function.nnz_in(i):
+            raise ValueError(f"{function.name()}: input {i} expects {function.size_in(i)} values, got shape {a.shape}")
+    dense = all(function.sparsity_in(i).is_dense() for i in range(function.n_in())) and \
+        all(function.sparsity_out(i).is_dense() for i in range(function.n_out()))
+    if not dense:
+        outputs = function(*[a.reshape(function.size_in(i)[::-1]).T for i, a in enumerate(inputs)])
+        outputs = outputs if isinstance(outputs, (list, tuple)) else [outputs]
+        return [np.asarray(o, dtype=float).T.copy() for o in outputs]
+    results = [np.empty(function.size_out(i)[::-1]) for i in range(function.n_out())]
+    buffer, evaluate = function.buffer()
+    for i, a in enumerate(inputs):
+        buffer.set_arg(i, memoryview(a))
+    for i, r in enumerate(results):
+        buffer.set_res(i, memoryview(r))
+    evaluate()
+    return results
 
 
 def cache_dir() -> Path:
