@@ -9,16 +9,19 @@ sub-steps ``task.substeps: auto`` chooses, 4, checked here by
 - *native*: the trial function compiled by :func:`optilc.models.compiled.native_function`
   (CasADi C code generation, ``cc -O1``), one call per trial;
 - *VM*: the same ``mapaccum`` on CasADi's virtual machine, one call per trial;
-- *Python loop*: a Python ``for`` over the 16,001 samples calling the one-sample loop step
-  compiled the same way (native code), the state carried in numpy.
+- *loop*: a Python ``for`` over the 16,001 samples calling the one-sample loop step compiled the
+  same way (native code) the plain way (numpy in, ``DM`` out), the state carried in numpy;
+- *loop buf*: the same loop through the step's buffer interface (no conversions), the fastest
+  Python loop found here.
 
-Columns: time per trial of each (the fastest of ``--repeats``, of at most 3 on the VM; the Python
-loop runs once), the
-ratios VM / native and Python loop / native, the compile time (generate + compile + load, into
-an empty cache directory) and the load time from that cache in a fresh memo (what a second
-process pays), and the largest difference of the outputs against the VM (the check that all three
-compute the same trial). The machine is shared: only ratios measured together mean anything.
-No dense algebra runs here, so BLAS threads do not matter.
+Both trials are called as :meth:`~optilc.simulation.loop.TwoDofLoop.simulate` calls them
+(:func:`optilc.models.compiled.call_samples`: numpy memory, no ``DM`` conversion). Columns: time
+per trial of each (the fastest of ``--repeats``, of at most 3 on the VM; the loops run once), the
+ratios VM / native, loop / native and loop buf / native, the compile time (generate + compile +
+load, into an empty cache directory), the load time from that cache in a fresh memo (what a
+second process pays), and the largest difference of the outputs against the VM (the check that
+all four compute the same trial). The machine is shared: only ratios measured together mean
+anything. No dense algebra runs here, so BLAS threads do not matter.
 
 Targets (issue 13, item 6): the stiff trial under 100 ms, and at least 20x the Python loop.
 
@@ -58,14 +61,29 @@ def _without_rotor(arm: PlanarManipulator) -> PlanarManipulator:
                              friction=arm.joint_friction, gravity=arm.gravity)
 
 
-def _python_loop(step, z0: np.ndarray, columns: np.ndarray) -> np.ndarray:
-    """The trial as a Python loop over samples, calling the compiled one-sample step."""
+def _python_loop(step, z0: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The trial as a Python loop over samples, calling the compiled one-sample step the plain way."""
     z, out = z0, []
-    for k in range(columns.shape[1]):
-        z_next, y = step(z, columns[:, k])
+    for k in range(rows.shape[0]):
+        z_next, y = step(z, rows[k])
         z = np.asarray(z_next).reshape(-1)
         out.append(np.asarray(y).reshape(-1))
-    return np.array(out).T
+    return np.array(out)
+
+
+def _python_loop_buffer(step, z0: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The same loop through the step's buffer interface (no conversions: the fastest Python loop here)."""
+    buffer, evaluate = step.buffer()
+    z, z_next = z0.copy(), np.empty_like(z0)
+    out = np.empty((rows.shape[0], step.size1_out(1)))
+    for k in range(rows.shape[0]):
+        buffer.set_arg(0, memoryview(z))
+        buffer.set_arg(1, memoryview(rows[k]))
+        buffer.set_res(0, memoryview(z_next))
+        buffer.set_res(1, memoryview(out[k]))
+        evaluate()
+        z, z_next = z_next, z
+    return out
 
 
 def _row(label: str, built, loop, repeats: int, cache: Path) -> str:
@@ -73,8 +91,9 @@ def _row(label: str, built, loop, repeats: int, cache: Path) -> str:
     in_trial = law.in_trial(built.problem(loop))
     z0 = loop.initial_state(in_trial, law.initial_theta(loop.plant.arm.n_theta))
     zeros = np.zeros((samples, loop.nu))
-    columns = np.hstack([zeros, built.reference, np.zeros((samples, loop.ny)), built.disturbances.input,
-                         np.zeros((samples, loop.ny)), built.reference_rate, built.reference_acceleration]).T
+    rows = np.ascontiguousarray(np.hstack([zeros, built.reference, np.zeros((samples, loop.ny)),
+                                           built.disturbances.input, np.zeros((samples, loop.ny)),
+                                           built.reference_rate, built.reference_acceleration]))
     step = loop._step_function(in_trial)
     vm_trial = step.mapaccum("loop_trial", samples)
 
@@ -86,13 +105,16 @@ def _row(label: str, built, loop, repeats: int, cache: Path) -> str:
         raise SystemExit(f"{label}: expected a compile then a cache hit, got {first} and {again}")
     native_step, _ = compiled.native_function(step, work=None, cache=cache)
 
-    native_time, native_out = _best(lambda: np.asarray(native_trial(z0, columns)[1]), repeats)
-    vm_time, vm_out = _best(lambda: np.asarray(vm_trial(z0, columns)[1]), max(1, min(repeats, 3)))
-    loop_time, loop_out = _best(lambda: _python_loop(native_step, z0, columns), 1)
-    diff = max(float(np.max(np.abs(native_out - vm_out))), float(np.max(np.abs(loop_out - vm_out))))
-    return (f"{label:<34} {loop.plant.substeps:>8} {native_time * 1e3:>11.1f} {vm_time * 1e3:>8.1f} "
-            f"{loop_time * 1e3:>15.0f} {vm_time / native_time:>11.1f} {loop_time / native_time:>13.1f} "
-            f"{first.seconds:>11.2f} {again.seconds * 1e3:>15.1f} {diff:>13.1e}")
+    # Both trials are called as TwoDofLoop.simulate calls them (numpy memory, no DM conversion).
+    native_time, native_out = _best(lambda: compiled.call_samples(native_trial, z0, rows)[1], repeats)
+    vm_time, vm_out = _best(lambda: compiled.call_samples(vm_trial, z0, rows)[1], max(1, min(repeats, 3)))
+    loop_time, loop_out = _best(lambda: _python_loop(native_step, z0, rows), 1)
+    buffer_time, buffer_out = _best(lambda: _python_loop_buffer(native_step, z0, rows), 1)
+    diff = max(float(np.max(np.abs(out - vm_out))) for out in (native_out, loop_out, buffer_out))
+    return (f"{label:<31} {loop.plant.substeps:>8} {native_time * 1e3:>11.1f} {vm_time * 1e3:>8.1f} "
+            f"{loop_time * 1e3:>10.0f} {buffer_time * 1e3:>13.0f} {vm_time / native_time:>7.1f} "
+            f"{loop_time / native_time:>8.1f} {buffer_time / native_time:>8.1f} "
+            f"{first.seconds:>11.2f} {again.seconds * 1e3:>10.1f} {diff:>10.1e}")
 
 
 def main() -> None:
@@ -108,11 +130,11 @@ def main() -> None:
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} on {os.cpu_count()} cores")
     print(f"{built.samples} samples per trial; without rotor inertia auto chose {substeps} RK4 sub-steps "
           f"(trial 0 changes q by {change:.2g} rad at {2 * substeps})")
-    print(f"{'arm':<34} {'substeps':>8} {'native [ms]':>11} {'VM [ms]':>8} {'Python loop [ms]':>15} "
-          f"{'VM : native':>11} {'loop : native':>13} {'compile [s]':>11} {'cached load [ms]':>15} "
-          f"{'max |diff|':>13}")
+    print(f"{'arm':<31} {'substeps':>8} {'native [ms]':>11} {'VM [ms]':>8} {'loop [ms]':>10} "
+          f"{'loop buf [ms]':>13} {'VM:nat':>7} {'loop:nat':>8} {'buf:nat':>8} {'compile [s]':>11} "
+          f"{'load [ms]':>10} {'max |diff|':>10}")
     with tempfile.TemporaryDirectory(prefix="optilc-bench-cache-") as cache:
-        for label, loop in ((f"shipped (rotor inertia {list(plant.arm.rotor_inertia)})", built.loop),
+        for label, loop in ((f"shipped (rotor {list(plant.arm.rotor_inertia)})", built.loop),
                             ("without rotor inertia (stiff)", stiff)):
             print(_row(label, built, loop, args.repeats, Path(cache)), flush=True)
 
