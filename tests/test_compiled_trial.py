@@ -258,3 +258,24 @@ def test_call_samples_reads_and_writes_numpy_memory_and_equals_a_plain_call():
         call_samples(trial, x0, u[0, :399])
     with pytest.raises(ValueError, match="pendulum_trial: expected 2 inputs, got 1"):
         call_samples(trial, x0)
+
+
+def test_a_cache_directory_that_cannot_be_made_or_written_falls_back_to_the_vm(monkeypatch, tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    vm = _trial()
+    with pytest.warns(RuntimeWarning, match=r"the cache directory .*a-file/cache cannot be made"):
+        function, how = native_function(vm, work=None, cache=blocker / "cache")
+    assert function is vm and not how.native
+
+    def refused(*_args, **_kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(compiled.tempfile, "TemporaryDirectory", refused)
+    with pytest.warns(RuntimeWarning, match=r"C code of pendulum_trial cannot be written .*: Permission denied"):
+        function, how = native_function(vm, work=None)
+    assert function is vm and not how.native
+    monkeypatch.setattr(compiled, "_source", lambda function: "/* a new expression */")
+    with pytest.warns(RuntimeWarning, match=r"the cache directory .* cannot be written: Permission denied"):
+        function, how = native_function(vm, work=None)
+    assert function is vm and how.reason.endswith("cannot be written: Permission denied")

@@ -221,6 +221,9 @@ def _native(function, directory: Path):
         source = _source(function)
     except RuntimeError as error:
         raise _Fallback(f"CasADi cannot generate C code for {name}: {_first_line(error)}") from None
+    except OSError as error:  # no writable temporary directory
+        raise _Fallback(f"the C code of {name} cannot be written to a temporary directory: "
+                        f"{error.strerror or _first_line(error)}") from None
     unsupported = _UNSUPPORTED.search(source)
     if unsupported:  # CasADi writes the source anyway (an integrator plugin, ...) with an #error in it
         raise _Fallback(f"CasADi cannot generate C code for {name}: {unsupported.group(1)}")
@@ -237,7 +240,11 @@ def _native(function, directory: Path):
         raise _Fallback(f"the cache directory {directory} cannot be made: {error.strerror}") from None
     origin, path = "cache", _cached_library(directory, key)
     if path is None:
-        origin, path = "compiled", _compile(source, name, executable, directory, key)
+        try:
+            origin, path = "compiled", _compile(source, name, executable, directory, key)
+        except OSError as error:  # a read-only or full cache directory
+            raise _Fallback(f"the cache directory {directory} cannot be written: "
+                            f"{error.strerror or _first_line(error)}") from None
     try:
         loaded = ca.external(name, str(path))
     except RuntimeError as error:
