@@ -474,9 +474,22 @@ def model_inverse(problem, *, alpha: float = 1.0, inversion: str = "zpetc", q: Q
     denominator = b[0] * _real_poly(zeros[cancel])
     uncancelled = _real_poly(zeros[~cancel])
     numerator = _real_poly(poles)
+    _check_factors(b, np.convolve(denominator, uncancelled), numerator, zeros.size < b.size - 1)
     return ModelInverse(numerator=numerator, denominator=denominator, uncancelled=uncancelled, delay=delay,
                         alpha=alpha, inversion=inversion, q=q, q_apply=q_apply, at=at,
                         zero_margin=float(zero_margin))
+
+
+def _check_factors(b: np.ndarray, product: np.ndarray, numerator: np.ndarray, cancelled: bool) -> None:
+    """Refuse a factorisation whose zeros do not rebuild the design map's numerator (roots of a high order)."""
+    if cancelled:  # a zero-pole pair was dropped: B has one factor more than the product
+        return
+    scale = float(np.max(np.abs(b)))
+    error = float(np.max(np.abs(product - b))) if product.size == b.size else float("inf")
+    if not error <= 1e-6 * scale or not np.all(np.isfinite(numerator)):
+        raise NumericalFailure(f"the zeros of the design map's numerator (degree {b.size - 1}) do not rebuild it "
+                               f"(relative error {error / scale:.2g}): the polynomial is too ill-conditioned for "
+                               "root finding; use a lower-order design model, or another law (norm_optimal, gradient)")
 
 
 def _zero_list(zeros: np.ndarray) -> str:
