@@ -382,3 +382,19 @@ def test_spec_stable_inversion_of_a_zero_on_the_unit_circle_is_refused_naming_th
     with pytest.raises(SpecError, match=r"learning\.inversion: stable inversion needs .* zero at -1 \(\|z\| = 1\)"):
         build(loads(text))
     assert build(loads(text.replace("inversion: stable", "inversion: zpetc"))).law.zeros_uncancelled.size == 1
+
+
+def test_a_compare_entry_is_built_on_the_design_loop_and_its_errors_name_the_entry():
+    import yaml
+
+    from optilc.design.builder import build, compared_laws
+    from optilc.spec import loads
+    from tests.conftest import DESIGNS
+
+    data = yaml.safe_load((DESIGNS / "example_5_1.yaml").read_text(encoding="utf-8"))
+    data["compare"] = [{"law": "model_inverse", "alpha": 0.5}]
+    [(path, _, law, _)] = compared_laws(build(loads(yaml.safe_dump(data))))
+    assert path == "compare[0]" and isinstance(law, ModelInverse) and law.alpha == 0.5
+    data["compare"] = [{"law": "model_inverse", "q": {"num": [1.0], "den": [1.0, -1.5]}}]
+    with pytest.raises(SpecError, match=r"^compare\[0\]\.q\.den: expected a stable Q"):
+        compared_laws(build(loads(yaml.safe_dump(data))))
