@@ -324,7 +324,8 @@ def _design(args) -> int:
     zeros = analysis.design_zeros(built.loop)
     _zeros_progress(zeros, built.law.name, progress)
     frequency = analysis.frequency_view(built.law, problem,
-                                        plants=built.plant_set.drawn if built.plant_set is not None else ())
+                                        plants=built.plant_set.drawn if built.plant_set is not None else (),
+                                        covered=built.plant_set.covered if built.plant_set is not None else ())
     runs, seconds = [], []
     loops = [("design model", None)] + ([("actual plant", built.actual_loop)] if built.actual_loop else [])
     for label, actual in loops:

@@ -170,8 +170,17 @@ def test_certify_switches_to_the_structured_path_for_long_trials(example_loop, m
     dense = certify(PType(eta=9.2), problem)
     monkeypatch.setattr(lifted, "DENSE_LIMIT", 10)
     long = certify(PType(eta=9.2), problem)
-    assert long.convergence.method == "frequency bound"
+    # The long path never forms the lifted matrices: Lanczos on the operator (FFT products) gives the
+    # window's own ||M||_2, and the frequency bound (a Toeplitz section's symbol) lies above it.
+    assert long.convergence.method == "Lanczos (FFT products)"
     assert long.spectral_radius == pytest.approx(dense.spectral_radius, rel=1e-12)
-    assert long.max_singular_value >= dense.max_singular_value * (1 - 1e-9)
-    with pytest.raises(SpecError, match="task.samples: q_filter learning on a 59-sample window"):
-        certify(QFilter(q=ZeroPhaseLowPass(cutoff=0.5), gp=9.2), problem)
+    assert long.max_singular_value == pytest.approx(dense.max_singular_value, rel=1e-8)
+    assert long.convergence.frequency_bound >= dense.max_singular_value * (1 - 1e-9)
+    q_law = QFilter(q=ZeroPhaseLowPass(cutoff=0.5), gp=9.2)
+    monkeypatch.setattr(lifted, "DENSE_LIMIT", 1500)
+    q_dense = certify(q_law, problem)
+    monkeypatch.setattr(lifted, "DENSE_LIMIT", 10)
+    q_long = certify(q_law, problem)  # a Q-filter on a long window: certified since issue 13
+    assert q_long.max_singular_value == pytest.approx(q_dense.max_singular_value, rel=1e-8)
+    assert q_long.convergence.spectral_radius_is_bound and "not computed" in q_long.convergence.eigenvalue_method
+    assert q_long.spectral_radius == q_long.max_singular_value >= q_dense.spectral_radius  # rho <= ||M||_2

@@ -186,12 +186,16 @@ def test_frequency_view_is_the_symbol_of_the_lifted_iteration():
     assert view.curves["design model"][0] == pytest.approx(dc, rel=1e-12)
 
 
-def test_frequency_view_says_why_it_is_not_computed_for_mimo():
+def test_frequency_view_of_a_mimo_law_is_the_largest_singular_value_per_frequency():
+    # Since issue 13 the MIMO symbol is certified: max_w sigma_max(I - P(e^jw) eta) (the per-sample gain matrix),
+    # which bounds ||I - H A||_2 of every window (a block Toeplitz section of its symbol).
     from optilc.analysis.frequency_view import frequency_view
 
     built = design.build(spec.load(DESIGNS / "robust_mimo_2x2.yaml"))
-    view = frequency_view(built.law, built.problem())
-    assert not view.computed and "MIMO" in view.reason
+    problem = built.problem()
+    view = frequency_view(built.law, problem)
+    assert view.computed and view.quantity == "sigma_max(I - P L)"
+    assert view.peak["design model"] >= analysis.certify(built.law, problem).max_singular_value - 1e-9
 
 
 def test_units_label_the_axes_and_a_wrong_count_is_refused():

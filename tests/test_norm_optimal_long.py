@@ -45,9 +45,13 @@ def test_the_law_above_the_dense_limit_runs_the_dense_laws_trials(example_loop, 
     structured = optilc.run(example_loop, law, reference=reference, trials=8)
     np.testing.assert_allclose(structured.u_ff, dense.u_ff, rtol=0, atol=1e-9 * np.max(np.abs(dense.u_ff)))
     certificate = optilc.certify(law, optilc.LearningProblem(loop=example_loop, samples=60))
-    assert certificate.convergence.method == "frequency condition"
-    assert certificate.convergence.max_singular_value == pytest.approx(0.05 / 0.06, rel=1e-12)  # s / (s + r)
-    assert 0 < certificate.convergence.spectral_radius < 0.05 / 0.06
+    monkeypatch.setattr(lifted_model, "DENSE_LIMIT", 1500)
+    exact = optilc.certify(law, optilc.LearningProblem(loop=example_loop, samples=60))
+    # Long path: Lanczos on the symmetric input iteration s (qe H'H + (s + r) I)^-1 applied by Riccati solves.
+    assert certificate.convergence.method == "Lanczos (FFT products)"
+    assert certificate.convergence.max_singular_value == pytest.approx(exact.max_singular_value, rel=1e-8)
+    assert certificate.convergence.spectral_radius == pytest.approx(exact.spectral_radius, rel=1e-8)
+    assert 0 < certificate.convergence.spectral_radius < 0.05 / 0.06  # s / (s + r)
     assert "s / (s + r)" in certificate.statement and "Riccati" in certificate.statement
 
 

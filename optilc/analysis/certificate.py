@@ -16,7 +16,6 @@ from optilc.analysis.lifted_iteration import (
     convergence,
     deadbeat_gain,
     expand_gain,
-    frequency_condition,
     long_trial_convergence,
     transient_peak,
 )
@@ -343,29 +342,40 @@ def _certify_set(law, problem, nominal: Certificate, plant_set) -> Certificate:
                         "iteration is certified on the design model only)", path="uncertainty")
     rows = [("design model", nominal.spectral_radius, nominal.max_singular_value)]
     # The law's matrices are those of the design model (built once); each plant's lifted H changes.
+    operator = nominal.convergence.method in ("Lanczos (FFT products)", "dense (operator columns)")
     frequency_only = law.name == "fir" and nominal.convergence.method == "frequency condition"
-    linear = None if frequency_only else law.linear_model(problem)
+    linear = None if frequency_only or operator else law.linear_model(problem)
+    peaks = _frequency_peaks(law, problem, covered=plant_set.covered) if operator else {}
     for index, loop in enumerate(plant_set.covered):
         lifted = LearningProblem(loop=loop, samples=problem.samples).lifted(nominal.delay)
-        result = _law_convergence(law, linear, lifted)
+        if operator:
+            from optilc.analysis.operator_certificate import operator_convergence
+
+            result = operator_convergence(law, problem, plant=lifted,
+                                          frequency_bound=peaks.get(f"covered plant {index + 1}", float("nan")))
+        else:
+            result = _law_convergence(law, linear, lifted)
         rows.append((f"plant {index + 1}: {loop.plant.description}", result.spectral_radius,
                      result.max_singular_value))
-    rho = max(r[1] for r in rows)
+    rhos = [r[1] for r in rows]
+    rho = float("nan") if any(np.isnan(rhos)) else max(rhos)  # NaN: not computed on some plant
     sigma = max(r[2] for r in rows)
-    worst = Convergence(iteration_matrix=nominal.convergence.iteration_matrix,
-                        eigenvalues=nominal.convergence.eigenvalues, spectral_radius=rho, max_singular_value=sigma,
-                        transient_peak=nominal.convergence.transient_peak, domain=nominal.convergence.domain,
-                        method=nominal.convergence.method)
+    bounds = [value for value in peaks.values() if np.isfinite(value)]
+    worst = replace(nominal.convergence, spectral_radius=rho, max_singular_value=sigma,
+                    frequency_bound=max(bounds) if bounds else nominal.convergence.frequency_bound)
     kind = "covering the whole set" if plant_set.proof else "a sampled set: not a proof for every plant in it"
+    convergent = bool(rho < 1) if np.isfinite(rho) else bool(sigma < 1)  # rho <= ||M||_2
     statement = (f"Over the plant set ({plant_set.description}; {kind}) and the design model, {len(rows)} plants: "
-                 f"worst spectral radius {rho:.4g}, worst largest singular value {sigma:.4g}: "
-                 + ("asymptotic convergence on every covered plant" if rho < 1 else
+                 + (f"worst spectral radius {rho:.4g}" if np.isfinite(rho) else
+                    "spectral radius not computed on every plant (rho <= ||M||_2)")
+                 + f", worst largest singular value {sigma:.4g}: "
+                 + ("asymptotic convergence on every covered plant" if convergent else
                     "NOT convergent on every covered plant")
                  + ("; monotone decrease of the 2-norm on every covered plant." if sigma < 1 else
                     "; monotone decrease not proven on every covered plant.")
                  + " On the design model alone: " + nominal.statement.replace(
                      " No plant-model mismatch is covered by this certificate.", ""))
-    return replace(nominal, convergence=worst, robust=bool(rho < 1), plants=len(rows), per_plant=tuple(rows),
+    return replace(nominal, convergence=worst, robust=convergent, plants=len(rows), per_plant=tuple(rows),
                    set_description=plant_set.description, nominal=nominal.convergence, statement=statement)
 
 
@@ -379,70 +389,84 @@ def _single_plant_certificate(law, lifted: LiftedSystem, result: Convergence, st
         plants=1, statement=statement, eta_range_not_computed=eta_ranges.not_computed, **extra)
 
 
-def _fir_long_certificate(law, lifted: LiftedSystem) -> Certificate:
-    result = frequency_condition(law, lifted)
-    statement = (f"Long trial ({lifted.samples}-sample window, beyond the dense limit of {lifted_model.DENSE_LIMIT}): the FIR "
-                 f"law's frequency condition max_w |Q (1 - L P)| on the design model is {result.spectral_radius:.4g}"
-                 + (" < 1" if result.spectral_radius < 1 else " >= 1")
-                 + ". This is the condition of the infinite-length trial, not a finite-N proof; no lifted "
-                   "eigenvalues or singular values were computed. No plant-model mismatch is covered by this "
-                   "certificate.")
-    return _single_plant_certificate(
-        law, lifted, result, statement, eta_ranges=scalar_gain_ranges(law, lifted), deadbeat=None,
-        condition=float("nan"))
+def _frequency_peaks(law, problem, covered=()) -> dict:
+    """Model label -> ``max_w sigma_max(M(w))`` of the law's symbol (empty when it has none)."""
+    from optilc.analysis.frequency_view import frequency_view
+
+    view = frequency_view(law, problem, covered=covered)
+    return view.peak if view.computed else {}
 
 
-def _norm_optimal_long_certificate(law, lifted: LiftedSystem, *, weights=None) -> Certificate:
-    """Norm-optimal ILC on a long window: the frequency rate, and the bounds that hold for every N.
+def _operator_certificate(law, problem, lifted: LiftedSystem) -> Certificate:
+    """A long window's certificate from the iteration operator: Lanczos ||M||_2, exact or extreme eigenvalues,
+    and the frequency bound beside them (:mod:`optilc.analysis.operator_certificate`)."""
+    from optilc.analysis.operator_certificate import operator_convergence
 
-    The input iteration is ``u_{k+1} = M^{-1}(qe H'H + s) u_k + ...`` with ``M = qe H'H + (s + r) I``:
-    symmetric, eigenvalues ``s / (qe sigma_i^2 + s + r)`` (``sigma_i`` the singular values of H), so
-    on every window ``rho <= ||.||_2 <= s / (s + r)`` and, with ``r = 0``, the error 2-norm never
-    increases (``||I - H (H'H + s/qe)^{-1} H'||_2 <= 1``). The rate of the infinite-length trial is
-    ``max_w s / (qe sigma_min(G(e^jw))^2 + s + r)`` on a frequency grid of the design map.
-    """
-    from optilc.analysis.lifted_iteration import FREQUENCY_OVERSAMPLING
-
-    weights = law if weights is None else weights
-    qe, s, r = float(weights.qe), float(weights.s), float(weights.r)
-    n, d = lifted.samples, lifted.delay
-    length = FREQUENCY_OVERSAMPLING * 2 ** int(np.ceil(np.log2(n)))
-    # G(e^jw) from h_d, h_d+1, ... on [0, pi] (real Markov parameters: the rest is its mirror image).
-    G = np.fft.rfft(lifted.markov_range(d, n), n=length, axis=0)  # (L/2 + 1, ny, nu)
-    if lifted.ny < lifted.nu:  # a wide map has a null space: some input directions are never learned
-        sigma_min = np.zeros(G.shape[0])
-    elif lifted.nu == 1:  # a column: its one singular value is its norm
-        sigma_min = np.linalg.norm(G[:, :, 0], axis=1)
-    else:
-        sigma_min = np.linalg.svd(G, compute_uv=False)[:, -1]
-    rate = float(np.max(s / (qe * sigma_min ** 2 + s + r)))
-    bound = s / (s + r)
-    result = Convergence(iteration_matrix=None, eigenvalues=np.zeros(0, dtype=complex), spectral_radius=rate,
-                         max_singular_value=bound, transient_peak=1.0, domain="input", method="frequency condition")
-    statement = (f"Long trial ({lifted.samples}-sample window, beyond the dense limit of {lifted_model.DENSE_LIMIT}; the "
-                 f"update is the Riccati solve): on every window the input iteration is symmetric with eigenvalues "
-                 f"s / (qe sigma_i^2 + s + r), so rho <= ||M||_2 <= s / (s + r) = {bound:.4g}"
-                 + (" and the error 2-norm never increases on the design model" if r == 0 else "")
-                 + f". The rate of the infinite-length trial, max_w s / (qe sigma_min(G)^2 + s + r) on the design map, "
-                 f"is {rate:.4g}; no lifted eigenvalues or singular values were computed. No plant-model mismatch is "
-                 "covered by this certificate.")
-    if weights is not law:
-        statement += (" It is the certificate of the unconstrained update with the same weights: the bounds of "
-                      "the constrained QP are not covered.")
+    bound = _frequency_peaks(law, problem).get("design model", float("nan"))
+    result = operator_convergence(law, problem, frequency_bound=bound)
+    try:
+        deadbeat = deadbeat_gain(lifted) if law.name == "p_type" else None
+    except SpecError:
+        deadbeat = None
+    statement = _operator_statement(law, result, lifted)
     return _single_plant_certificate(law, lifted, result, statement, eta_ranges=scalar_gain_ranges(law, lifted),
-                                     deadbeat=None, condition=float("nan"))
+                                     deadbeat=deadbeat, condition=float("nan"))
+
+
+def _operator_statement(law, result: Convergence, lifted: LiftedSystem) -> str:
+    matrix = "I - H A" if result.domain == "error" else "Q (I - A H)"
+    signal = "error" if result.domain == "error" else "feed-forward input"
+    sigma, rho = result.max_singular_value, result.spectral_radius
+    parts = [f"Long trial ({lifted.samples}-sample window, beyond the dense limit of {lifted_model.DENSE_LIMIT}; no "
+             f"lifted matrix formed): on the design model (assumed delay {lifted.delay}, relative degree "
+             f"{lifted.relative_degree}) the iteration matrix {matrix} has ||M||_2 = {sigma:.4g} ({result.method}, "
+             f"relative tolerance {result.norm_tolerance:.1g}, {result.products} products)"]
+    bound = result.spectral_radius_is_bound
+    if bound:
+        parts[0] += f"; the eigenvalues are {result.eigenvalue_method}."
+    else:
+        parts[0] += f" and spectral radius {rho:.4g} (eigenvalues: {result.eigenvalue_method})."
+    if rho < 1:
+        parts.append(f"The {signal} converges asymptotically" + (" (rho <= ||M||_2 < 1)." if bound else " (rho < 1)."))
+    else:
+        parts.append("Asymptotic convergence is not proven (rho not computed and ||M||_2 >= 1)." if bound else
+                     f"The {signal} does NOT converge asymptotically (rho >= 1).")
+    parts.append(f"Its 2-norm decreases monotonically, at least by the factor {sigma:.4g} per trial." if sigma < 1 else
+                 "Monotone decrease of the 2-norm is not proven (||M||_2 >= 1).")
+    if np.isfinite(result.frequency_bound):
+        kind = ("an upper bound of ||M||_2 on every window (M is the Toeplitz section of its symbol; sampled on the "
+                "grid)" if result.frequency_bounds_norm else
+                "the rate of the infinite-length trial, not a bound on this window's ||M||_2 (M differs from the "
+                "Toeplitz section of its symbol near the trial's ends)")
+        parts.append(f"Frequency certificate max_w sigma_max(M(e^jw)) = {result.frequency_bound:.4g}: {kind}.")
+    if law.name in ("norm_optimal", "constrained"):
+        weights = law.unconstrained if law.name == "constrained" else law
+        s, r = float(weights.s), float(weights.r)
+        parts.append(f"On every window the norm-optimal iteration is symmetric with eigenvalues s / (qe sigma_i^2 + s + r) "
+                     f"(sigma_i those of H), so rho = ||M||_2 <= s / (s + r) = {s / (s + r):.4g}"
+                     + (" and the error 2-norm never increases on the design model" if r == 0 else "")
+                     + "; the products with M are Riccati solves of the state-space model.")
+    if result.domain == "input":
+        parts.append("With a Q-filter the error converges to a non-zero limit (the fixed point).")
+    if law.name == "constrained":
+        parts.append("It is the certificate of the unconstrained update with the same weights: the bounds of the "
+                     "constrained QP are not covered.")
+    parts.append("No plant-model mismatch is covered by this certificate.")
+    return " ".join(parts)
+
+
+def _operator_law(law) -> bool:
+    """A law whose long-trial certificate is computed from its iteration operator (no lifted matrix)."""
+    from optilc.analysis.operator_certificate import OPERATOR_LAWS
+
+    return getattr(law, "name", "") in OPERATOR_LAWS and getattr(law, "step", "fixed") == "fixed"
 
 
 def _certify_one(law, problem) -> Certificate:
-    if getattr(law, "name", "") == "fir":
-        lifted = problem.lifted(law.init(problem).delay)
-        if is_long(lifted):
-            return _fir_long_certificate(law, lifted)
-    if getattr(law, "name", "") in ("norm_optimal", "constrained"):
+    if _operator_law(law):
         lifted = problem.lifted(problem.relative_degree if law.delay is None else law.delay)
         if is_long(lifted):
-            return _norm_optimal_long_certificate(
-                law, lifted, weights=law.unconstrained if law.name == "constrained" else None)
+            return _operator_certificate(law, problem, lifted)
     linear = law.linear_model(problem)
     lifted = linear.lifted
     try:
@@ -488,7 +512,8 @@ def _long_certificate(law, linear, deadbeat) -> Certificate:
         raise SpecError(
             f"{law.name} learning on a {lifted.samples}-sample window needs the dense lifted "
             f"certificate, limited to {lifted_model.DENSE_LIMIT} samples x channels; long-trial certificates "
-            "exist so far only for per-sample gains (p_type): shorten the task or use p_type",
+            "(the iteration operator by FFT products) exist for p_type, previous_feedback, q_filter, fir, gradient "
+            "(fixed step), norm_optimal and constrained: shorten the task or use one of them",
             path="task.samples")
     result = long_trial_convergence(lifted, linear.A)
     return _single_plant_certificate(law, lifted, result, _statement(result, lifted),

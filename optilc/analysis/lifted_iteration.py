@@ -54,8 +54,26 @@ class Convergence:
     domain : str
         ``"error"`` (no Q-filter) or ``"input"`` (Q-filtered law).
     method : str
-        ``"dense"`` (exact lifted matrices) or ``"frequency bound"`` (long trials: exact
-        eigenvalues, ``max_singular_value`` an upper bound from the frequency response).
+        ``"dense"`` (exact lifted matrices), ``"frequency bound"`` (:func:`long_trial_convergence`:
+        exact eigenvalues, ``max_singular_value`` an upper bound from the frequency response) or
+        ``"Lanczos (FFT products)"`` (long trials, :mod:`optilc.analysis.operator_certificate`:
+        ``max_singular_value`` of the N-sample operator to ``norm_tolerance``).
+    frequency_bound : float
+        ``max_w sigma_max(M(w))`` of the law's symbol on the design model (NaN: not computed;
+        :func:`optilc.analysis.frequency_view`).
+    frequency_bounds_norm : bool or None
+        True when ``frequency_bound`` is a proven upper bound of this window's ``||M||_2`` (M the
+        Toeplitz section of its symbol); False when it is the infinite-trial rate only.
+    norm_tolerance : float or None
+        Relative accuracy of ``max_singular_value`` when it comes from Lanczos (None: dense).
+    products : int or None
+        Products with M or M' the Lanczos estimate used.
+    eigenvalue_method : str or None
+        How the eigenvalues were obtained, or why they were not (long trials).
+    seconds : float or None
+        Time of the long-trial computation.
+    spectral_radius_is_bound : bool
+        True when ``spectral_radius`` is the upper bound ``||M||_2`` (eigenvalues not computed).
     """
 
     iteration_matrix: np.ndarray | None
@@ -65,6 +83,13 @@ class Convergence:
     transient_peak: float
     domain: str
     method: str = "dense"
+    frequency_bound: float = float("nan")
+    frequency_bounds_norm: bool | None = None
+    norm_tolerance: float | None = None
+    products: int | None = None
+    eigenvalue_method: str | None = None
+    seconds: float | None = None
+    spectral_radius_is_bound: bool = False
 
     @property
     def asymptotic(self) -> bool:

@@ -32,12 +32,21 @@ def certificate_section(design, certificate, figures, *, frequency=None) -> dict
         return _energy_certificate_section(design, certificate)
     nominal = certificate.nominal or c
     rows = [
-        ["spectral radius rho(M), design model", nominal.spectral_radius,
-         "asymptotic convergence" if nominal.asymptotic else "NOT convergent"],
+        ["spectral radius rho(M), design model" + (" (bound: ||M||_2)" if nominal.spectral_radius_is_bound else ""),
+         nominal.spectral_radius, "asymptotic convergence" if nominal.asymptotic else
+         ("not proven" if nominal.spectral_radius_is_bound else "NOT convergent")],
         ["max singular value ||M||_2, design model", nominal.max_singular_value,
          "monotone" if nominal.monotone else "not proven monotone"],
         ["transient peak max_k ||M^k||_2 (k <= 200), design model", _finite(nominal.transient_peak), None],
     ]
+    if nominal.method == "Lanczos (FFT products)":
+        rows += [["||M||_2 method, design model", f"Lanczos on the operator (FFT products, {nominal.products} products)",
+                  f"relative accuracy {nominal.norm_tolerance:.1g}; no lifted matrix formed"],
+                 ["eigenvalues, design model", nominal.eigenvalue_method, None]]
+    if np.isfinite(getattr(nominal, "frequency_bound", float("nan"))):
+        rows.append(["frequency certificate max_w sigma_max(M(e^jw)), design model", nominal.frequency_bound,
+                     ("an upper bound of ||M||_2 (Toeplitz section)" if nominal.frequency_bounds_norm else
+                      "the infinite-trial rate (not a bound of this window's ||M||_2)")])
     if certificate.per_plant:
         rows += [[f"spectral radius, worst of the plant set ({certificate.plants} plants)", c.spectral_radius,
                   "asymptotic convergence on every covered plant" if c.asymptotic else "NOT convergent on every plant"],
@@ -73,26 +82,48 @@ def certificate_section(design, certificate, figures, *, frequency=None) -> dict
     paragraphs = [certificate.statement]
     if frequency is not None and frequency.computed:
         figs.append(_frequency_figure(frequency, figures, design.loop.dt))
+        paragraphs.append(_frequency_paragraph(frequency))
     elif frequency is not None:
-        paragraphs.append(f"Frequency-domain view |Q (1 - L P)|: not computed ({frequency.reason}).")
+        paragraphs.append(f"Frequency certificate |Q (1 - L P)|: not computed ({frequency.reason}).")
     return _section("certificate", "Certificate", paragraphs=paragraphs, notes=notes,
                     tables=[{"caption": _certificate_caption(c),
                              "columns": ["quantity", "value", "verdict"], "rows": rows}],
                     figures=figs)
 
 
+def _frequency_models(frequency) -> str:
+    """The models of the frequency figure in words: the design model, covered and drawn plants."""
+    labels = list(frequency.peak)
+    covered = sum(label.startswith("covered") for label in labels)
+    drawn = sum(label.startswith("drawn") for label in labels)
+    parts = ["design model"] + ([f"{covered} covered plant{'s' if covered > 1 else ''}"] if covered else []) \
+        + ([f"{drawn} drawn plant{'s' if drawn > 1 else ''}"] if drawn else [])
+    return " and ".join([", ".join(parts[:-1]), parts[-1]]) if len(parts) > 1 else parts[0]
+
+
+def _frequency_paragraph(frequency) -> str:
+    """The frequency certificate's peaks per model, in words."""
+    peaks = ", ".join(f"{label} {value:.4g}" for label, value in frequency.peak.items())
+    text = (f"Frequency certificate max_w {frequency.quantity} from the law's symbols "
+            f"({frequency.source}; {frequency.grid} frequencies on [0, pi]): {peaks}.")
+    if frequency.caveat:
+        text += f" Caveat: {frequency.caveat}."
+    return text
+
+
 def _frequency_figure(frequency, figures, dt: float) -> dict:
-    """|Q (1 - L P)| against frequency for the design model and the drawn plants, with the bound 1."""
+    """sigma_max(M(e^jw)) (SISO: |Q (1 - L P)|) against frequency for every model, with the bound 1."""
     peaks = frequency.peak
     worst = max(peaks, key=peaks.get)
-    models = "design model" + (f" and {len(peaks) - 1} drawn plants" if len(peaks) > 1 else "")
-    return {"title": f"Frequency-domain view |Q(e^jw) (1 - L(e^jw) P(e^jw))| ({models})",
+    quantity = frequency.quantity
+    return {"title": f"Frequency certificate {quantity} ({_frequency_models(frequency)})",
             "svg": figures.gain_sweep_figure(frequency.frequencies / (2 * np.pi * dt), frequency.curves,
-                                             xlabel="frequency [Hz]", ylabel="|Q (1 - L P)| per trial"),
-            "caption": f"The per-trial factor of each frequency of a long trial (ILC-NOTES sections 3-4), below 1 "
-                       f"everywhere for convergence of the infinite-length trial; largest {peaks[worst]:.4g} "
-                       f"({worst}). The lifted numbers above are the finite-N proof; this is the frequency "
-                       "picture beside them (the Nyquist frequency is at the right end)."}
+                                             xlabel="frequency [Hz]", ylabel=f"{quantity} per trial"),
+            "caption": f"The per-trial factor of each frequency of a long trial (ILC-NOTES sections 3-4 and 10), "
+                       f"computed from the law's symbols without lifted matrices; below 1 everywhere for "
+                       f"convergence of the infinite-length trial; largest {peaks[worst]:.4g} ({worst}, on the "
+                       f"{frequency.grid}-point grid). The lifted numbers above are the finite-N certificate; "
+                       "this is the frequency picture beside them (the Nyquist frequency is at the right end)."}
 
 
 def _certificate_caption(c) -> str:
@@ -103,6 +134,9 @@ def _certificate_caption(c) -> str:
         return "Recomputed from the trial Jacobian of the design model (a local result)"
     if c.method == "frequency bound":
         return "Recomputed from the lifted design model (eigenvalues exact, ||M||_2 by its frequency bound)"
+    if c.method == "Lanczos (FFT products)":
+        return ("Recomputed from the design model's iteration operator (long trial: FFT products, ||M||_2 by "
+                "Lanczos; no lifted matrix formed)")
     return "Recomputed from the lifted design model"
 
 
