@@ -3,13 +3,24 @@ every shipped design (``shipped_reports``, designed once per test session)."""
 
 from __future__ import annotations
 
+import atexit
+import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+#: Native trial code (optilc/models/compiled.py) is cached in a folder of this session, removed at
+#: exit, so the tests neither read nor fill the user's ~/.cache/optilc; the CLI subprocesses inherit
+#: it. An OPTILC_CACHE_DIR set by the caller is kept.
+if "OPTILC_CACHE_DIR" not in os.environ:
+    os.environ["OPTILC_CACHE_DIR"] = tempfile.mkdtemp(prefix="optilc-test-cache-")
+    atexit.register(shutil.rmtree, os.environ["OPTILC_CACHE_DIR"], ignore_errors=True)
 
 REPO = Path(__file__).resolve().parents[1]
 DESIGNS = REPO / "designs"
