@@ -170,7 +170,8 @@ class RobotStudy:
     step_check : StepCheck
         The primary law's last trial repeated with twice the RK4 sub-steps.
     trial_seconds : float
-        Mean wall-clock time of one compiled trial of the primary law on the design arm, s.
+        Mean wall-clock time of one trial of the primary law on the design arm, s, without the
+        native code's one-time compile or cache load (``compilation.seconds``).
     compilation : Compilation or None
         How the primary law's trial on the design arm ran (:mod:`optilc.models.compiled`):
         native code, compiled now or loaded from the cache, or the CasADi virtual machine and why.
@@ -190,5 +191,7 @@ def robot_study(built, history, schemes=None, *, trial_seconds: float) -> RobotS
                                          reference_acceleration=built.reference_acceleration, torque=torque)
                 for law, trials in laws}
     compilation = built.loop.trial_compilation(built.samples, built.law.in_trial(built.problem()))
+    if compilation is not None and compilation.native:  # the first trial paid the one-time compile or load
+        trial_seconds = max(float(trial_seconds) - compilation.seconds / (built.trials + 1), 0.0)
     return RobotStudy(energies=energies, step_check=step_halving(built, built.law, history),
                       trial_seconds=float(trial_seconds), compilation=compilation)
