@@ -276,3 +276,26 @@ def test_ten_thousand_samples_are_certified_without_the_lifted_matrix(example_lo
     assert "Lanczos" in certificate.statement and "Frequency certificate" in certificate.statement
     if name == "p_type":
         assert c.spectral_radius == pytest.approx(0.5, rel=1e-12) and c.eigenvalues.size == 9999
+
+
+def test_model_inverse_uses_its_own_frequency_response_and_gets_the_condition_on_long_windows(example_loop,
+                                                                                             monkeypatch):
+    from optilc.laws.model_inverse import QTransfer, model_inverse
+
+    problem = optilc.LearningProblem(loop=example_loop, samples=120)
+    law = model_inverse(problem, alpha=0.5, q=QTransfer.butterworth(0.3))
+    view = frequency_view(law, problem)
+    assert view.computed and view.source == "law parameters" and view.domain == "input"
+    # |Q (1 - alpha L P)| from the law's own frequency_response and q_response and the Markov parameters.
+    lifted = problem.lifted(law.init(problem).delay)
+    taps = lifted.markov[lifted.delay:lifted.delay + lifted.samples, 0, 0]
+    w = view.frequencies
+    P = np.exp(-1j * np.outer(w, np.arange(taps.size))) @ taps
+    expected = np.abs(law.q_response(w) * (1 - law.frequency_response(w) * P))
+    np.testing.assert_allclose(view.curves["design model"], expected, rtol=1e-9, atol=1e-12)
+    dense = optilc.certify(law, problem)
+    monkeypatch.setattr(lifted_model, "DENSE_LIMIT", 20)
+    long = optilc.certify(law, problem)
+    assert long.convergence.method == "frequency condition"
+    assert long.spectral_radius == long.max_singular_value == pytest.approx(view.peak["design model"], rel=1e-12)
+    assert "not a finite-N proof" in long.statement and np.isfinite(dense.max_singular_value)

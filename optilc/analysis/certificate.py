@@ -343,9 +343,9 @@ def _certify_set(law, problem, nominal: Certificate, plant_set) -> Certificate:
     rows = [("design model", nominal.spectral_radius, nominal.max_singular_value)]
     # The law's matrices are those of the design model (built once); each plant's lifted H changes.
     operator = nominal.convergence.method in ("Lanczos (FFT products)", "dense (operator columns)")
-    frequency_only = law.name == "fir" and nominal.convergence.method == "frequency condition"
+    frequency_only = nominal.convergence.method == "frequency condition"
     linear = None if frequency_only or operator else law.linear_model(problem)
-    peaks = _frequency_peaks(law, problem, covered=plant_set.covered) if operator else {}
+    peaks = _frequency_peaks(law, problem, covered=plant_set.covered) if operator or frequency_only else {}
     for index, loop in enumerate(plant_set.covered):
         lifted = LearningProblem(loop=loop, samples=problem.samples).lifted(nominal.delay)
         if operator:
@@ -353,6 +353,9 @@ def _certify_set(law, problem, nominal: Certificate, plant_set) -> Certificate:
 
             result = operator_convergence(law, problem, plant=lifted,
                                           frequency_bound=peaks.get(f"covered plant {index + 1}", float("nan")))
+        elif frequency_only:
+            value = peaks[f"covered plant {index + 1}"]
+            result = replace(nominal.convergence, spectral_radius=value, max_singular_value=value, frequency_bound=value)
         else:
             result = _law_convergence(law, linear, lifted)
         rows.append((f"plant {index + 1}: {loop.plant.description}", result.spectral_radius,
@@ -455,6 +458,30 @@ def _operator_statement(law, result: Convergence, lifted: LiftedSystem) -> str:
     return " ".join(parts)
 
 
+def _frequency_condition_certificate(law, problem, lifted: LiftedSystem) -> Certificate:
+    """A long window of a law with a symbol but no iteration operator here (model_inverse): the frequency condition."""
+    from optilc.analysis.frequency_view import frequency_view
+
+    view = frequency_view(law, problem)
+    if not view.computed:
+        raise SpecError(f"{law.name} learning on a {lifted.samples}-sample window: the dense certificate is limited to "
+                        f"{lifted_model.DENSE_LIMIT} samples x channels and the frequency condition was not computed "
+                        f"({view.reason})", path="task.samples")
+    bound = view.peak["design model"]
+    result = Convergence(iteration_matrix=None, eigenvalues=np.zeros(0, dtype=complex), spectral_radius=bound,
+                         max_singular_value=bound, transient_peak=1.0 if bound < 1 else float("nan"),
+                         domain=view.domain, method="frequency condition", frequency_bound=bound,
+                         frequency_bounds_norm=False)
+    statement = (f"Long trial ({lifted.samples}-sample window, beyond the dense limit of {lifted_model.DENSE_LIMIT}): "
+                 f"the {law.name} law's frequency condition max_w {view.quantity} on the design model is {bound:.4g}"
+                 + (" < 1" if bound < 1 else " >= 1")
+                 + ", computed from its symbols. This is the condition of the infinite-length trial, not a finite-N "
+                   "proof; it is reported as both the spectral radius and ||M||_2, and no lifted eigenvalues or "
+                   "singular values were computed. No plant-model mismatch is covered by this certificate.")
+    return _single_plant_certificate(law, lifted, result, statement, eta_ranges=scalar_gain_ranges(law, lifted),
+                                     deadbeat=None, condition=float("nan"))
+
+
 def _operator_law(law) -> bool:
     """A law whose long-trial certificate is computed from its iteration operator (no lifted matrix)."""
     from optilc.analysis.operator_certificate import OPERATOR_LAWS
@@ -467,6 +494,10 @@ def _certify_one(law, problem) -> Certificate:
         lifted = problem.lifted(problem.relative_degree if law.delay is None else law.delay)
         if is_long(lifted):
             return _operator_certificate(law, problem, lifted)
+    elif hasattr(law, "frequency_response") and not getattr(law, "nonlinear", False):
+        lifted = problem.lifted(law.init(problem).delay)
+        if is_long(lifted):
+            return _frequency_condition_certificate(law, problem, lifted)
     linear = law.linear_model(problem)
     lifted = linear.lifted
     try:

@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Callable
 
 import numpy as np
@@ -50,14 +51,19 @@ OPERATOR_LAWS = ("p_type", "previous_feedback", "q_filter", "fir", "gradient", "
 #: Relative change of the Ritz value over CHECK Lanczos steps below which ||M||_2 counts as converged.
 TOLERANCE = 1e-12
 
+#: The step budgets below are those of a window of this many unknowns; a window of n gets
+#: ``budget * BUDGET_WINDOW / n`` steps (the same work), at least the budget.
+BUDGET_WINDOW = 10_000
+
 #: Steps between convergence checks of the Ritz value.
 CHECK = 25
 
-#: Largest number of Lanczos steps (products with M'M): about 0.5 s per 100 at n = 10^4 for FFT products.
-STEPS = 1000
+#: Largest number of Lanczos steps (products with M'M): about 0.1 s per 100 at n = 10^4 for FFT products
+#: (measured on 2 shared cores), so that a long design stays within seconds (bench/bench_design_long.py).
+STEPS = 500
 
-#: The same for norm-optimal laws, whose products are Riccati solves (about 60 ms each at n = 10^4, n_x = 4).
-SOLVE_STEPS = 300
+#: The same for norm-optimal laws, whose products are Riccati solves (about 40 ms each at n = 10^4, n_x = 4).
+SOLVE_STEPS = 40
 
 #: Operators of at most this many unknowns are formed column by column (exact dense norm).
 SMALL = 24
@@ -88,34 +94,51 @@ class BlockToeplitz:
     Notes
     -----
     Equal to ``optilc.models.lifted.toeplitz_blocks(taps, n, offset=offset)`` applied to x, computed by
-    FFT convolution per channel pair. The adjoint is ``J T(c^T) J`` (time reversal J, transposed blocks).
+    FFT convolution per channel pair (the kernels' spectra computed once). The adjoint is ``J T(c^T) J``
+    (time reversal J, transposed blocks).
     """
 
     taps: np.ndarray
     offset: int
     window: int
 
-    def _convolve(self, taps: np.ndarray, x: np.ndarray, offset: int) -> np.ndarray:
-        from scipy.signal import oaconvolve
+    @cached_property
+    def _spectra(self) -> tuple[int, dict]:
+        """FFT length and the rfft of every non-zero kernel ``c_k[out, inp]``, computed once."""
+        from scipy.fft import next_fast_len, rfft
+
+        length = next_fast_len(self.taps.shape[0] + self.window - 1, real=True)
+        spectra = {(out, inp): rfft(self.taps[:, out, inp], length)
+                   for out in range(self.taps.shape[1]) for inp in range(self.taps.shape[2])
+                   if np.any(self.taps[:, out, inp])}
+        return length, spectra
+
+    def _convolve(self, x: np.ndarray, *, transpose: bool) -> np.ndarray:
+        from scipy.fft import irfft, rfft
 
         n = self.window
-        x = np.asarray(x, dtype=float).reshape(n, taps.shape[2])
-        y = np.zeros((n, taps.shape[1]))
-        for out in range(taps.shape[1]):
-            for inp in range(taps.shape[2]):
-                kernel = taps[:, out, inp]
-                if np.any(kernel) and np.any(x[:, inp]):
-                    y[:, out] += _window(oaconvolve(kernel, x[:, inp]), offset, n)
+        length, spectra = self._spectra
+        p, q = self.taps.shape[1:]
+        rows, cols = (q, p) if transpose else (p, q)
+        x = np.asarray(x, dtype=float).reshape(n, cols)
+        y = np.zeros((n, rows))
+        inputs = {}
+        for (out, inp), spectrum in spectra.items():
+            row, col = (inp, out) if transpose else (out, inp)
+            if col not in inputs:
+                inputs[col] = rfft(x[:, col], length) if np.any(x[:, col]) else None
+            if inputs[col] is not None:  # the full convolution fits in the FFT length: no wrap-around
+                y[:, row] += _window(irfft(spectrum * inputs[col], length), self.offset, n)
         return y
 
     def apply(self, x: np.ndarray) -> np.ndarray:
         """(n, q) -> (n, p)."""
-        return self._convolve(self.taps, x, self.offset)
+        return self._convolve(x, transpose=False)
 
     def adjoint(self, y: np.ndarray) -> np.ndarray:
         """(n, p) -> (n, q): the transpose, by the time-reversed convolution with the transposed blocks."""
         y = np.asarray(y, dtype=float).reshape(self.window, self.taps.shape[1])
-        return self._convolve(np.transpose(self.taps, (0, 2, 1)), y[::-1], self.offset)[::-1]
+        return self._convolve(y[::-1], transpose=True)[::-1]
 
     def lower_triangular(self) -> bool:
         """True when no block lies above the diagonal (``c_k = 0`` for ``k < offset``)."""
@@ -410,7 +433,8 @@ def operator_norm(operator: IterationOperator, *, tol: float = TOLERANCE, steps:
         Relative change of the Ritz value below which it counts as converged.
     steps : int, optional
         Largest number of Lanczos steps (each one product with M'M, or with a symmetric M); default
-        :data:`STEPS`, or :data:`SOLVE_STEPS` for an operator whose products are Riccati solves.
+        :data:`STEPS`, or :data:`SOLVE_STEPS` for an operator whose products are Riccati solves, scaled
+        up by ``BUDGET_WINDOW / n`` for windows shorter than :data:`BUDGET_WINDOW`.
     seed : int
         Seed of the start vector (``numpy.random.default_rng``): the result is reproducible.
 
@@ -432,7 +456,10 @@ def operator_norm(operator: IterationOperator, *, tol: float = TOLERANCE, steps:
     started = time.perf_counter()
     size = operator.size
     count = [0]
-    steps = (SOLVE_STEPS if operator.solves else STEPS) if steps is None else int(steps)
+    if steps is None:  # the budget is in products x window samples: shorter windows get more steps
+        base = SOLVE_STEPS if operator.solves else STEPS
+        steps = max(base, base * BUDGET_WINDOW // size)
+    steps = int(steps)
 
     def counted(function):
         def wrapped(v):

@@ -130,9 +130,7 @@ def build(design, certificate, runs: list[Verification], *, date: str | None = N
         *[_verification_section(design, certificate, run, figures, index) for index, run in enumerate(runs)],
     ]
     summary["design"]["structure"] = design.loop.structure
-    summary["design"]["certificate"]["frequency_view"] = plain(
-        None if frequency is None else {"computed": frequency.computed, "reason": frequency.reason,
-                                        "peak": frequency.peak})
+    summary["design"]["certificate"]["frequency_view"] = plain(None if frequency is None else frequency.summary())
     if design.loop.structure == "prefilter":
         prefilter = _prefilter_summary(design)
         summary["design"]["prefilter"] = plain(prefilter)
@@ -337,6 +335,12 @@ def _certificate_summary(certificate) -> dict:
         "monotone": c.monotone,
         "domain": c.domain,
         "method": c.method,
+        "frequency_bound": getattr(c, "frequency_bound", None),
+        "frequency_bounds_norm": getattr(c, "frequency_bounds_norm", None),
+        "norm_tolerance": getattr(c, "norm_tolerance", None),
+        "lanczos_products": getattr(c, "products", None),
+        "eigenvalue_method": getattr(c, "eigenvalue_method", None),
+        "spectral_radius_is_bound": getattr(c, "spectral_radius_is_bound", False),
         "robust": certificate.robust,
         "plants": certificate.plants,
         "delay": certificate.delay,
