@@ -436,10 +436,15 @@ def _certificate_progress(certificate, progress) -> None:
                  "matrix, the rate is what the trials show)")
         return
     nominal = certificate.nominal or convergence
-    line = (f"certificate: spectral radius {nominal.spectral_radius:.4g}, max singular value "
+    def radius(value: float) -> str:
+        import math
+
+        return f"{value:.4g}" if math.isfinite(value) else "not computed"
+
+    line = (f"certificate: spectral radius {radius(nominal.spectral_radius)}, max singular value "
             f"{nominal.max_singular_value:.4g} on the design model")
     if certificate.per_plant:
-        line += (f"; worst of the plant set ({certificate.plants} plants): {certificate.spectral_radius:.4g}, "
+        line += (f"; worst of the plant set ({certificate.plants} plants): {radius(certificate.spectral_radius)}, "
                  f"{certificate.max_singular_value:.4g}")
     progress(line)
     iteration = certificate.parameter_iteration

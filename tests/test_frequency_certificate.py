@@ -299,3 +299,16 @@ def test_model_inverse_uses_its_own_frequency_response_and_gets_the_condition_on
     assert long.convergence.method == "frequency condition"
     assert long.spectral_radius == long.max_singular_value == pytest.approx(view.peak["design model"], rel=1e-12)
     assert "not a finite-N proof" in long.statement and np.isfinite(dense.max_singular_value)
+
+
+def test_a_norm_bound_above_one_leaves_the_spectral_radius_not_computed(example_loop, monkeypatch):
+    # Zero-phase Q with a large gain: ||Q (I - A H)||_2 > 1, so rho <= ||M||_2 proves nothing and rho is NaN.
+    problem = optilc.LearningProblem(loop=example_loop, samples=80)
+    law = optilc.QFilter(q=optilc.ZeroPhaseLowPass(cutoff=0.3), gp=2.5 / first_markov(problem))
+    dense = dense_iteration(law, problem)
+    monkeypatch.setattr(lifted_model, "DENSE_LIMIT", 20)
+    certificate = optilc.certify(law, problem)
+    c = certificate.convergence
+    assert c.max_singular_value == pytest.approx(dense.max_singular_value, rel=1e-8) and c.max_singular_value > 1
+    assert np.isnan(c.spectral_radius) and not c.spectral_radius_is_bound and not c.asymptotic
+    assert "does not prove convergence" in c.eigenvalue_method and "not proven" in certificate.statement

@@ -424,7 +424,7 @@ def _operator_statement(law, result: Convergence, lifted: LiftedSystem) -> str:
              f"lifted matrix formed): on the design model (assumed delay {lifted.delay}, relative degree "
              f"{lifted.relative_degree}) the iteration matrix {matrix} has ||M||_2 = {sigma:.4g} ({result.method}, "
              f"relative tolerance {result.norm_tolerance:.1g}, {result.products} products)"]
-    bound = result.spectral_radius_is_bound
+    bound = result.spectral_radius_is_bound or not np.isfinite(rho)
     if bound:
         parts[0] += f"; the eigenvalues are {result.eigenvalue_method}."
     else:

@@ -24,7 +24,8 @@ From the operator:
   and the assumed delay at most the relative degree: ``I - h_d A_0``, each n times;
   :func:`optilc.analysis.lifted_iteration.block_triangular_eigenvalues`), the extreme eigenvalues
   by Lanczos when M is symmetric (then ``rho = ||M||_2``), and otherwise not computed: the
-  spectral radius reported is then the bound ``rho <= ||M||_2`` (flagged ``spectral_radius_is_bound``).
+  spectral radius reported is then the bound ``rho <= ||M||_2`` when it is below 1 (flagged
+  ``spectral_radius_is_bound``), else NaN.
 
 Memory is O(n) (three Lanczos vectors, the Markov blocks, the filters' states) and time O(n log n) per product
 (the norm-optimal solve: O(n n_x^3) by an associative scan of its two recursions).
@@ -543,8 +544,9 @@ def operator_convergence(law, problem, *, plant=None, frequency_bound: float = f
     Convergence
         ``method = "Lanczos (FFT products)"``; eigenvalues exact from the diagonal block (block
         triangular M), the extremes of a symmetric M (``rho = ||M||_2``), or none: then
-        ``spectral_radius`` is the upper bound ``||M||_2`` and ``spectral_radius_is_bound`` is True
-        (ARPACK's Arnoldi does not converge on these non-normal operators: measured at n = 2000).
+        ``spectral_radius`` is the upper bound ``||M||_2`` when it is below 1 (``spectral_radius_is_bound``
+        True: it proves asymptotic convergence), NaN (not computed) otherwise; ARPACK's Arnoldi does
+        not converge on these non-normal operators (measured at n = 2000).
     """
     from optilc.analysis.lifted_iteration import Convergence
 
@@ -562,14 +564,19 @@ def operator_convergence(law, problem, *, plant=None, frequency_bound: float = f
         how = f"the extreme eigenvalues by Lanczos ({operator.structure})"
     else:  # Arnoldi is unreliable on these non-normal operators: the bound rho <= ||M||_2 stands in for rho
         eigenvalues = np.zeros(0, dtype=complex)
-        rho = norm.value
-        how = (f"not computed ({operator.structure}); the spectral radius reported is the bound "
-               "rho <= ||M||_2")
+        if norm.value < 1:
+            rho = norm.value
+            how = (f"not computed ({operator.structure}); the spectral radius reported is the bound "
+                   "rho <= ||M||_2 < 1")
+        else:  # a bound >= 1 proves nothing about rho: not computed
+            rho = float("nan")
+            how = (f"not computed ({operator.structure}); rho <= ||M||_2 = {norm.value:.4g} does not prove "
+                   "convergence")
     sigma = norm.value
     return Convergence(iteration_matrix=None, eigenvalues=eigenvalues, spectral_radius=rho, max_singular_value=sigma,
                        transient_peak=1.0 if sigma < 1 else float("nan"), domain=operator.domain,
                        method=norm.method,
                        frequency_bound=float(frequency_bound), frequency_bounds_norm=operator.toeplitz_section,
                        norm_tolerance=norm.tolerance, products=norm.products, eigenvalue_method=how,
-                       spectral_radius_is_bound=eigenvalues.size == 0,
+                       spectral_radius_is_bound=eigenvalues.size == 0 and bool(np.isfinite(rho)),
                        seconds=time.perf_counter() - started)

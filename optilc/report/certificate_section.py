@@ -33,8 +33,8 @@ def certificate_section(design, certificate, figures, *, frequency=None) -> dict
     nominal = certificate.nominal or c
     rows = [
         ["spectral radius rho(M), design model" + (" (bound: ||M||_2)" if nominal.spectral_radius_is_bound else ""),
-         nominal.spectral_radius, "asymptotic convergence" if nominal.asymptotic else
-         ("not proven" if nominal.spectral_radius_is_bound else "NOT convergent")],
+         _finite(nominal.spectral_radius), "asymptotic convergence" if nominal.asymptotic else
+         ("not proven" if not np.isfinite(nominal.spectral_radius) else "NOT convergent")],
         ["max singular value ||M||_2, design model", nominal.max_singular_value,
          "monotone" if nominal.monotone else "not proven monotone"],
         ["transient peak max_k ||M^k||_2 (k <= 200), design model", _finite(nominal.transient_peak), None],
@@ -48,8 +48,10 @@ def certificate_section(design, certificate, figures, *, frequency=None) -> dict
                      ("an upper bound of ||M||_2 (Toeplitz section)" if nominal.frequency_bounds_norm else
                       "the infinite-trial rate (not a bound of this window's ||M||_2)")])
     if certificate.per_plant:
-        rows += [[f"spectral radius, worst of the plant set ({certificate.plants} plants)", c.spectral_radius,
-                  "asymptotic convergence on every covered plant" if c.asymptotic else "NOT convergent on every plant"],
+        rows += [[f"spectral radius, worst of the plant set ({certificate.plants} plants)", _finite(c.spectral_radius),
+                  "asymptotic convergence on every covered plant" if c.asymptotic else
+                  ("not proven on every plant" if not np.isfinite(c.spectral_radius) else
+                   "NOT convergent on every plant")],
                  [f"max singular value, worst of the plant set ({certificate.plants} plants)", c.max_singular_value,
                   "monotone on every covered plant" if c.monotone else "not proven monotone on every plant"]]
     rows += [

@@ -274,7 +274,9 @@ def _plant_set_section(certificate, figures) -> dict:
     labels = [label if len(label) < 40 else label[:37] + "..." for label, _, _ in certificate.per_plant]
     rho = np.array([row[1] for row in certificate.per_plant])
     sigma = np.array([row[2] for row in certificate.per_plant])
-    rows = [[label, r, s_] for (label, r, s_) in certificate.per_plant]
+    rows = [[label, _finite(r), s_] for (label, r, s_) in certificate.per_plant]
+    bars = {"spectral radius": rho, "max singular value": sigma} if np.all(np.isfinite(rho)) else \
+        {"max singular value": sigma}  # a long trial's rho may be not computed (rho <= ||M||_2 >= 1 proves nothing)
     return _section(
         "plant-set", "Certificate over the plant set",
         paragraphs=[f"The set: {certificate.set_description}. The law's iteration is recomputed on every covered "
@@ -282,7 +284,7 @@ def _plant_set_section(certificate, figures) -> dict:
         tables=[{"caption": "Per plant (recomputed in numpy)", "columns": ["plant", "spectral radius",
                                                                           "max singular value"], "rows": rows}],
         figures=[{"title": "Per-plant rates (design model and covered plants)", "svg": figures.rate_bars_figure(
-            labels, {"spectral radius": rho, "max singular value": sigma}),
+            labels, bars),
             "caption": "Bars below the dashed line converge; below it for the singular value, monotonically."}])
 
 

@@ -254,13 +254,16 @@ def _timings(design, robot) -> list:
 def _summary_line(certificate, history, review) -> str:
     """The headline under the verdict: what is proven on which model, and what the trials did."""
     nominal = certificate.nominal or certificate.convergence
-    proof = ("asymptotic convergence proven" if nominal.asymptotic else "NOT convergent")
-    parts = [f"{certificate.law} learning: on the design model spectral radius {nominal.spectral_radius:.4g}, "
+    proof = ("asymptotic convergence proven" if nominal.asymptotic else
+             "NOT convergent" if np.isfinite(nominal.spectral_radius) else "convergence not proven")
+    radius = f"{nominal.spectral_radius:.4g}" if np.isfinite(nominal.spectral_radius) else "not computed"
+    parts = [f"{certificate.law} learning: on the design model spectral radius {radius}, "
              f"||M||_2 {nominal.max_singular_value:.4g} ({proof}"
              + ("; monotone" if nominal.monotone else "; monotone decrease not proven") + ")"]
     if certificate.per_plant:
         worst = certificate.convergence
-        parts.append(f"over the plant set (worst of {certificate.plants}) spectral radius {worst.spectral_radius:.4g}, "
+        worst_radius = f"{worst.spectral_radius:.4g}" if np.isfinite(worst.spectral_radius) else "not computed"
+        parts.append(f"over the plant set (worst of {certificate.plants}) spectral radius {worst_radius}, "
                      f"||M||_2 {worst.max_singular_value:.4g}")
     probes = history.experiments - len(history.trials)
     trials = (f"over {len(history.trials) - 1} simulated trials"
