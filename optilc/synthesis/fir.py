@@ -62,8 +62,12 @@ __all__ = ["FirDesign", "fir_filter", "plant_frequency_response", "winding_numbe
 #: Conic solvers tried, in this order, when ``solver=None``.
 SOLVERS = ("CLARABEL", "SCS")
 
-#: Options per solver. SCS's defaults (eps 1e-4) are too loose for a bound checked to 1e-6.
-SOLVER_OPTIONS = {"CLARABEL": {}, "SCS": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 50_000}}
+#: Options per solver. SCS's defaults (eps 1e-4) are too loose for a bound checked to 1e-6. Its
+#: iterations are capped (not its time, so a design does not depend on the machine's speed): a
+#: hostile model (a resonance with damping 4e-6, which CLARABEL fails on) kept SCS on 50,000
+#: iterations for 90 s; an unconverged solve comes back "optimal_inaccurate" and is used only
+#: when the bound holds in numpy.
+SOLVER_OPTIONS = {"CLARABEL": {}, "SCS": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 3_000}}
 
 #: Statuses whose values are looked at; "optimal_inaccurate" only if the numpy check passes.
 USABLE_STATUSES = ("optimal", "optimal_inaccurate")
