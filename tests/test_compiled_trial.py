@@ -279,3 +279,27 @@ def test_a_cache_directory_that_cannot_be_made_or_written_falls_back_to_the_vm(m
     with pytest.warns(RuntimeWarning, match=r"the cache directory .* cannot be written: Permission denied"):
         function, how = native_function(vm, work=None)
     assert function is vm and how.reason.endswith("cannot be written: Permission denied")
+
+
+def test_a_cache_others_could_write_is_never_loaded(fresh, monkeypatch):
+    """A library is code: a world-writable cache folder falls back to the VM (nothing loaded from it), and a
+    library swapped for a symbolic link (with a record rewritten to its checksum) is compiled again."""
+    native_function(_trial(), work=None)
+    fresh.chmod(0o777)
+    monkeypatch.setattr(compiled, "_loaded", {})
+    with pytest.warns(RuntimeWarning, match="is not private"):
+        function, how = native_function(_trial(), work=None)
+    assert not how.native and "not private" in how.reason
+    fresh.chmod(0o700)
+    library = next(fresh.glob("*.so"))
+    planted = fresh.parent / "planted.so"
+    library.rename(planted)
+    library.symlink_to(planted)
+    record = next(fresh.glob("*.json"))
+    entry = json.loads(record.read_text())
+    entry["sha256"] = compiled._digest(planted)
+    record.write_text(json.dumps(entry))
+    monkeypatch.setattr(compiled, "_loaded", {})
+    _, how = native_function(_trial(), work=None)
+    assert how.native and how.origin == "compiled"  # the link was not loaded
+    assert not library.is_symlink()

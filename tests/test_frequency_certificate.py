@@ -97,10 +97,10 @@ def test_eigenvalues_and_the_frequency_bound_against_the_dense_ones(example_loop
         values = np.linalg.eigvalsh(0.5 * (M + M.T))
         np.testing.assert_allclose(result.eigenvalues.real, [values[0], values[-1]], rtol=1e-8, atol=1e-10)
         assert result.spectral_radius == pytest.approx(dense.spectral_radius, rel=1e-8)
-    else:  # neither: not computed, and said so; the bound rho <= ||M||_2 stands in
-        assert result.spectral_radius_is_bound and "not computed" in result.eigenvalue_method
-        assert result.spectral_radius == result.max_singular_value
-        assert dense.spectral_radius <= result.spectral_radius * (1 + 1e-9)
+    else:  # neither: not computed, and said so; the Lanczos value approaches ||M||_2 from below and proves no bound
+        assert not result.spectral_radius_is_bound and "not computed" in result.eigenvalue_method
+        assert np.isnan(result.spectral_radius) and result.norm_is_estimate
+        assert not result.asymptotic and not result.monotone
     sigma = np.linalg.norm(M, 2)
     assert result.max_singular_value == pytest.approx(sigma, rel=1e-8)
     # The frequency value lies above the window's norm: a theorem for the Toeplitz sections (p_type,
@@ -203,7 +203,8 @@ def test_a_plant_set_on_a_long_window_is_certified_per_plant_by_the_operator(exa
     assert long.convergence.method == "Lanczos (FFT products)" and long.plants == 3
     for (label, _, sigma), (_, _, exact) in zip(long.per_plant, dense.per_plant):
         assert sigma == pytest.approx(exact, rel=1e-8), label
-    assert long.robust is True and np.isfinite(long.convergence.frequency_bound)
+    # q_filter's zero-phase iteration has no proven bound on a long window: the Lanczos values are estimates.
+    assert long.robust is False and long.convergence.norm_is_estimate and np.isfinite(long.convergence.frequency_bound)
 
 
 # -- MIMO -----------------------------------------------------------------------------------------
@@ -297,7 +298,10 @@ def test_model_inverse_uses_its_own_frequency_response_and_gets_the_condition_on
     monkeypatch.setattr(lifted_model, "DENSE_LIMIT", 20)
     long = optilc.certify(law, problem)
     assert long.convergence.method == "frequency condition"
-    assert long.spectral_radius == long.max_singular_value == pytest.approx(view.peak["design model"], rel=1e-12)
+    # The infinite-trial condition is kept as the frequency bound only: it proves nothing about this window.
+    assert long.convergence.frequency_bound == pytest.approx(view.peak["design model"], rel=1e-12)
+    assert np.isnan(long.spectral_radius) and np.isnan(long.max_singular_value)
+    assert not long.convergence.asymptotic and not long.convergence.monotone
     assert "not a finite-N proof" in long.statement and np.isfinite(dense.max_singular_value)
 
 
@@ -311,4 +315,4 @@ def test_a_norm_bound_above_one_leaves_the_spectral_radius_not_computed(example_
     c = certificate.convergence
     assert c.max_singular_value == pytest.approx(dense.max_singular_value, rel=1e-8) and c.max_singular_value > 1
     assert np.isnan(c.spectral_radius) and not c.spectral_radius_is_bound and not c.asymptotic
-    assert "does not prove convergence" in c.eigenvalue_method and "not proven" in certificate.statement
+    assert "proves no bound" in c.eigenvalue_method and "not proven" in certificate.statement

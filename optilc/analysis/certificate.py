@@ -346,6 +346,7 @@ def _certify_set(law, problem, nominal: Certificate, plant_set) -> Certificate:
     frequency_only = nominal.convergence.method == "frequency condition"
     linear = None if frequency_only or operator else law.linear_model(problem)
     peaks = _frequency_peaks(law, problem, covered=plant_set.covered) if operator or frequency_only else {}
+    estimated = bool(getattr(nominal.convergence, "norm_is_estimate", False))
     for index, loop in enumerate(plant_set.covered):
         lifted = LearningProblem(loop=loop, samples=problem.samples).lifted(nominal.delay)
         if operator:
@@ -353,11 +354,12 @@ def _certify_set(law, problem, nominal: Certificate, plant_set) -> Certificate:
 
             result = operator_convergence(law, problem, plant=lifted,
                                           frequency_bound=peaks.get(f"covered plant {index + 1}", float("nan")))
-        elif frequency_only:
+        elif frequency_only:  # the infinite-trial condition only: rho and ||M||_2 of the window stay not computed
             value = peaks[f"covered plant {index + 1}"]
-            result = replace(nominal.convergence, spectral_radius=value, max_singular_value=value, frequency_bound=value)
+            result = replace(nominal.convergence, frequency_bound=value)
         else:
             result = _law_convergence(law, linear, lifted)
+        estimated = estimated or bool(getattr(result, "norm_is_estimate", False))
         rows.append((f"plant {index + 1}: {loop.plant.description}", result.spectral_radius,
                      result.max_singular_value))
     rhos = [r[1] for r in rows]
@@ -365,16 +367,18 @@ def _certify_set(law, problem, nominal: Certificate, plant_set) -> Certificate:
     sigma = max(r[2] for r in rows)
     bounds = [value for value in peaks.values() if np.isfinite(value)]
     worst = replace(nominal.convergence, spectral_radius=rho, max_singular_value=sigma,
-                    frequency_bound=max(bounds) if bounds else nominal.convergence.frequency_bound)
+                    frequency_bound=max(bounds) if bounds else nominal.convergence.frequency_bound,
+                    norm_is_estimate=estimated)
     kind = "covering the whole set" if plant_set.proof else "a sampled set: not a proof for every plant in it"
-    convergent = bool(rho < 1) if np.isfinite(rho) else bool(sigma < 1)  # rho <= ||M||_2
+    proven_sigma = sigma < 1 and not estimated  # a Lanczos estimate alone bounds nothing
+    convergent = bool(rho < 1) if np.isfinite(rho) else bool(proven_sigma)  # rho <= ||M||_2
     statement = (f"Over the plant set ({plant_set.description}; {kind}) and the design model, {len(rows)} plants: "
                  + (f"worst spectral radius {rho:.4g}" if np.isfinite(rho) else
                     "spectral radius not computed on every plant (rho <= ||M||_2)")
                  + f", worst largest singular value {sigma:.4g}: "
                  + ("asymptotic convergence on every covered plant" if convergent else
                     "NOT convergent on every covered plant")
-                 + ("; monotone decrease of the 2-norm on every covered plant." if sigma < 1 else
+                 + ("; monotone decrease of the 2-norm on every covered plant." if proven_sigma else
                     "; monotone decrease not proven on every covered plant.")
                  + " On the design model alone: " + nominal.statement.replace(
                      " No plant-model mismatch is covered by this certificate.", ""))
@@ -432,10 +436,15 @@ def _operator_statement(law, result: Convergence, lifted: LiftedSystem) -> str:
     if rho < 1:
         parts.append(f"The {signal} converges asymptotically" + (" (rho <= ||M||_2 < 1)." if bound else " (rho < 1)."))
     else:
-        parts.append("Asymptotic convergence is not proven (rho not computed and ||M||_2 >= 1)." if bound else
+        parts.append("Asymptotic convergence is not proven (rho not computed, and no proven bound below 1)." if bound else
                      f"The {signal} does NOT converge asymptotically (rho >= 1).")
-    parts.append(f"Its 2-norm decreases monotonically, at least by the factor {sigma:.4g} per trial." if sigma < 1 else
-                 "Monotone decrease of the 2-norm is not proven (||M||_2 >= 1).")
+    if result.monotone:
+        parts.append(f"Its 2-norm decreases monotonically, at least by the factor {sigma:.4g} per trial.")
+    elif result.norm_is_estimate:
+        parts.append(f"Monotone decrease of the 2-norm is not proven: the Lanczos value {sigma:.4g} approaches ||M||_2 "
+                     "from below and no bound is known for this operator.")
+    else:
+        parts.append("Monotone decrease of the 2-norm is not proven (||M||_2 >= 1).")
     if np.isfinite(result.frequency_bound):
         kind = ("an upper bound of ||M||_2 on every window (M is the Toeplitz section of its symbol; sampled on the "
                 "grid)" if result.frequency_bounds_norm else
@@ -468,16 +477,17 @@ def _frequency_condition_certificate(law, problem, lifted: LiftedSystem) -> Cert
                         f"{lifted_model.DENSE_LIMIT} samples x channels and the frequency condition was not computed "
                         f"({view.reason})", path="task.samples")
     bound = view.peak["design model"]
-    result = Convergence(iteration_matrix=None, eigenvalues=np.zeros(0, dtype=complex), spectral_radius=bound,
-                         max_singular_value=bound, transient_peak=1.0 if bound < 1 else float("nan"),
-                         domain=view.domain, method="frequency condition", frequency_bound=bound,
-                         frequency_bounds_norm=False)
+    nan = float("nan")  # the infinite-trial condition proves nothing about this window's rho or ||M||_2
+    result = Convergence(iteration_matrix=None, eigenvalues=np.zeros(0, dtype=complex), spectral_radius=nan,
+                         max_singular_value=nan, transient_peak=nan, domain=view.domain, method="frequency condition",
+                         frequency_bound=bound, frequency_bounds_norm=False)
     statement = (f"Long trial ({lifted.samples}-sample window, beyond the dense limit of {lifted_model.DENSE_LIMIT}): "
                  f"the {law.name} law's frequency condition max_w {view.quantity} on the design model is {bound:.4g}"
                  + (" < 1" if bound < 1 else " >= 1")
                  + ", computed from its symbols. This is the condition of the infinite-length trial, not a finite-N "
-                   "proof; it is reported as both the spectral radius and ||M||_2, and no lifted eigenvalues or "
-                   "singular values were computed. No plant-model mismatch is covered by this certificate.")
+                   "proof: the spectral radius and ||M||_2 of this window are not computed (no lifted eigenvalues or "
+                   "singular values; the finite trial of a model-inverse law can keep rho = 1, its docstring). No "
+                   "plant-model mismatch is covered by this certificate.")
     return _single_plant_certificate(law, lifted, result, statement, eta_ranges=scalar_gain_ranges(law, lifted),
                                      deadbeat=None, condition=float("nan"))
 

@@ -18,7 +18,7 @@ from optilc.errors import DimensionError, SpecError
 from optilc.models import lifted as lifted_model  # DENSE_LIMIT read at call time (tests lower it)
 from optilc.models.lifted import LiftedSystem, is_long
 
-__all__ = ['Convergence', 'EtaRange', 'block_triangular_eigenvalues', 'condition_number', 'convergence', 'deadbeat_gain', 'eta_range', 'expand_gain', 'fixed_point', 'frequency_condition', 'long_trial_convergence', 'transient_peak']
+__all__ = ['Convergence', 'EtaRange', 'block_triangular_eigenvalues', 'condition_number', 'convergence', 'deadbeat_gain', 'eta_range', 'expand_gain', 'fixed_point', 'frequency_condition', 'long_trial_convergence', 'nonsingular_window', 'transient_peak']
 
 #: Number of trials over which the transient peak max_k ||M^k||_2 is searched.
 TRANSIENT_TRIALS = 200
@@ -73,7 +73,11 @@ class Convergence:
     seconds : float or None
         Time of the long-trial computation.
     spectral_radius_is_bound : bool
-        True when ``spectral_radius`` is the upper bound ``||M||_2`` (eigenvalues not computed).
+        True when ``spectral_radius`` is a proven upper bound of it (eigenvalues not computed).
+    norm_is_estimate : bool
+        True when ``max_singular_value`` is the Lanczos value, which approaches ``||M||_2`` from below,
+        and nothing proves ``||M||_2 < 1`` (no frequency bound below 1 of a Toeplitz section, no theory
+        of the law): then monotone decrease is not proven, whatever the value.
     """
 
     iteration_matrix: np.ndarray | None
@@ -90,6 +94,7 @@ class Convergence:
     eigenvalue_method: str | None = None
     seconds: float | None = None
     spectral_radius_is_bound: bool = False
+    norm_is_estimate: bool = False
 
     @property
     def asymptotic(self) -> bool:
@@ -98,8 +103,8 @@ class Convergence:
 
     @property
     def monotone(self) -> bool:
-        """True when the largest singular value is below one."""
-        return bool(self.max_singular_value < 1.0)
+        """True when the largest singular value is proven below one (not a Lanczos estimate alone)."""
+        return bool(self.max_singular_value < 1.0) and not self.norm_is_estimate
 
 
 class EtaRange(NamedTuple):
@@ -472,3 +477,17 @@ def fixed_point(H: np.ndarray, A: np.ndarray, Q: np.ndarray | None, initial_erro
     Q = np.eye(n_u) if Q is None else Q
     u_star = np.linalg.solve(np.eye(n_u) - Q @ (np.eye(n_u) - A @ H), Q @ A @ initial_error)
     return u_star, initial_error - H @ u_star
+
+
+def nonsingular_window(law, problem) -> bool:
+    """The design window's H is nonsingular: square diagonal block ``h_d`` of full rank (well conditioned).
+
+    Then the symmetric iterations of the gradient (fixed beta in its range) and norm-optimal laws have
+    every eigenvalue strictly inside (-1, 1): ``1 - beta sigma_i^2`` and ``s / (qe sigma_i^2 + s + r)``
+    with every ``sigma_i > 0`` (ILC-NOTES sections 9-10).
+    """
+    delay = problem.relative_degree if law.delay is None else law.delay
+    block = np.atleast_2d(problem.lifted(delay).markov_range(delay, 1)[0])
+    if block.shape[0] != block.shape[1]:
+        return False
+    return bool(np.linalg.cond(block) < 1e12)

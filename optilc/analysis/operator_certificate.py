@@ -548,12 +548,14 @@ def operator_convergence(law, problem, *, plant=None, frequency_bound: float = f
         True: it proves asymptotic convergence), NaN (not computed) otherwise; ARPACK's Arnoldi does
         not converge on these non-normal operators (measured at n = 2000).
     """
-    from optilc.analysis.lifted_iteration import Convergence
+    from optilc.analysis.lifted_iteration import Convergence, nonsingular_window
 
     started = time.perf_counter()
     operator = iteration_operator(law, problem, plant=plant)
     norm = operator_norm(operator, tol=tol, steps=steps)
     window = operator.size // operator.channels
+    bounded = operator.toeplitz_section and bool(np.isfinite(frequency_bound))
+    theory = operator.symmetric and nonsingular_window(law, problem)
     if operator.diagonal_block is not None:
         eigenvalues = np.tile(np.linalg.eigvals(operator.diagonal_block), window)
         rho = float(np.max(np.abs(eigenvalues)))
@@ -561,22 +563,30 @@ def operator_convergence(law, problem, *, plant=None, frequency_bound: float = f
     elif operator.symmetric and norm.extremes is not None:
         eigenvalues = norm.extremes.astype(complex)
         rho = norm.value
-        how = f"the extreme eigenvalues by Lanczos ({operator.structure})"
-    else:  # Arnoldi is unreliable on these non-normal operators: the bound rho <= ||M||_2 stands in for rho
+        how = (f"the extreme eigenvalues by Lanczos, from below ({operator.structure}); rho < 1 and ||M||_2 < 1 "
+               "hold on every window by the law's theory (its eigenvalues lie in (-1, 1) when the window's H is "
+               "nonsingular, as its diagonal block is here)" if theory else
+               f"the extreme eigenvalues by Lanczos, from below ({operator.structure}); an estimate, not a bound")
+    else:  # Arnoldi is unreliable on these non-normal operators: only a proven bound stands in for rho
         eigenvalues = np.zeros(0, dtype=complex)
-        if norm.value < 1:
-            rho = norm.value
+        if bounded and frequency_bound < 1:
+            rho = float(frequency_bound)
             how = (f"not computed ({operator.structure}); the spectral radius reported is the bound "
-                   "rho <= ||M||_2 < 1")
-        else:  # a bound >= 1 proves nothing about rho: not computed
+                   "rho <= ||M||_2 <= max_w sigma_max(M(e^jw)) < 1 (M is the Toeplitz section of its symbol)")
+        else:  # the Lanczos value approaches ||M||_2 from below: it bounds nothing
             rho = float("nan")
-            how = (f"not computed ({operator.structure}); rho <= ||M||_2 = {norm.value:.4g} does not prove "
-                   "convergence")
+            how = (f"not computed ({operator.structure}); the Lanczos value {norm.value:.4g} approaches ||M||_2 "
+                   "from below, so it proves no bound")
     sigma = norm.value
+    # The Lanczos value approaches ||M||_2 from below: ||M||_2 < 1 is proven only by the frequency bound of a
+    # Toeplitz section, or by the law's theory; otherwise the value is an estimate that proves nothing.
+    estimate = not ((bounded and frequency_bound < 1) or theory)
+    monotone = (sigma < 1) and not estimate
     return Convergence(iteration_matrix=None, eigenvalues=eigenvalues, spectral_radius=rho, max_singular_value=sigma,
-                       transient_peak=1.0 if sigma < 1 else float("nan"), domain=operator.domain,
+                       transient_peak=1.0 if monotone else float("nan"), domain=operator.domain,
                        method=norm.method,
                        frequency_bound=float(frequency_bound), frequency_bounds_norm=operator.toeplitz_section,
                        norm_tolerance=norm.tolerance, products=norm.products, eigenvalue_method=how,
                        spectral_radius_is_bound=eigenvalues.size == 0 and bool(np.isfinite(rho)),
-                       seconds=time.perf_counter() - started)
+                       norm_is_estimate=estimate, seconds=time.perf_counter() - started)
+

@@ -44,6 +44,7 @@ import json
 import os
 import re
 import shutil
+import stat
 import subprocess
 import tempfile
 import warnings
@@ -235,9 +236,13 @@ def _native(function, directory: Path):
         return loaded, Compilation(native=True, origin="cache", compiler=described,
                                    seconds=time.perf_counter() - started, path=path)
     try:
-        directory.mkdir(parents=True, exist_ok=True)
+        directory.mkdir(mode=0o700, parents=True, exist_ok=True)
     except OSError as error:
         raise _Fallback(f"the cache directory {directory} cannot be made: {error.strerror}") from None
+    if not _private(directory):
+        raise _Fallback(f"the cache directory {directory} is not private (a symbolic link, another user's, or "
+                        "writable by group or others): a library in it could have been written by someone else, "
+                        "so none is loaded from it (set OPTILC_CACHE_DIR to a folder of your own)")
     origin, path = "cache", _cached_library(directory, key)
     if path is None:
         try:
@@ -275,6 +280,22 @@ def _compiler_version(executable: str) -> str:
     return (done.stdout or done.stderr).splitlines()[0] if (done.stdout or done.stderr) else "unknown"
 
 
+def _private(path: Path) -> bool:
+    """``path`` is this user's own, not a symbolic link, and not writable by group or others (``lstat``).
+
+    A library is code that runs when it is loaded: one found where another user could write it
+    (a shared or world-writable cache folder) is never loaded, and its checksum record, kept
+    beside it, would not tell.
+    """
+    try:
+        status = os.lstat(path)
+    except OSError:
+        return False
+    if stat.S_ISLNK(status.st_mode) or status.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return False
+    return not hasattr(os, "getuid") or status.st_uid == os.getuid()
+
+
 def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -284,7 +305,8 @@ def _cached_library(directory: Path, key: str) -> Path | None:
     try:
         record = json.loads((directory / f"{key}.json").read_text())
         path = directory / record["library"]
-        if Path(record["library"]).name != record["library"] or _digest(path) != record["sha256"]:
+        if Path(record["library"]).name != record["library"] or not _private(path) \
+                or not _private(directory / f"{key}.json") or _digest(path) != record["sha256"]:
             return None
         return path
     except (OSError, ValueError, KeyError, TypeError):

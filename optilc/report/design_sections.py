@@ -201,7 +201,7 @@ def _rate_lines(certificate, label: str, norms) -> dict:
     model = "design model" if on_design or not certificate.per_plant else "plant set"
     lines, words = {}, []
     if on_design or certificate.per_plant:
-        if which.domain == "error" and np.isfinite(which.max_singular_value) and which.max_singular_value < 1:
+        if which.domain == "error" and which.monotone:
             lines[f"certified bound sigma^k ({model})"] = which.max_singular_value
             words.append(f"the certified bound sigma^k of the {model} (every trial must stay under it)")
         if np.isfinite(which.spectral_radius):

@@ -344,6 +344,7 @@ def _certificate_summary(certificate) -> dict:
         "lanczos_products": getattr(c, "products", None),
         "eigenvalue_method": getattr(c, "eigenvalue_method", None),
         "spectral_radius_is_bound": getattr(c, "spectral_radius_is_bound", False),
+        "norm_is_estimate": getattr(c, "norm_is_estimate", False),
         "robust": certificate.robust,
         "plants": certificate.plants,
         "delay": certificate.delay,

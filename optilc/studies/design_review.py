@@ -23,6 +23,7 @@ from optilc.studies.review_checks import (
     growth_finding,
     oscillation_findings,
     peak_findings,
+    proven_norm,
     rate_finding,
     stall_finding,
     zero_findings,
@@ -129,8 +130,8 @@ def _certified_for(label: str, certificate) -> tuple:
     c = certificate.convergence
     if label == "design model":
         nominal = certificate.nominal or c
-        return nominal.spectral_radius, nominal.max_singular_value, "design model"
+        return nominal.spectral_radius, proven_norm(nominal), "design model"
     if certificate.per_plant:
-        return c.spectral_radius, c.max_singular_value, f"plant set (worst of {certificate.plants})"
+        return c.spectral_radius, proven_norm(c), f"plant set (worst of {certificate.plants})"
     return float("nan"), float("nan"), "not covered by the certificate"
 

@@ -130,15 +130,22 @@ def convergence_findings(certificate) -> list:
                          "falls is what the trials show.")]
     nominal = certificate.nominal or c
     findings = _proof_pair(nominal.spectral_radius, nominal.max_singular_value, nominal.transient_peak,
-                           "design model", signal="input" if c.domain == "input" else "error")
+                           "design model", signal="input" if c.domain == "input" else "error",
+                           estimate=getattr(nominal, "norm_is_estimate", False))
     if certificate.per_plant:
         model = f"plant set (worst of {certificate.plants})"
         findings += _proof_pair(c.spectral_radius, c.max_singular_value, float("nan"), model,
-                                signal="input" if c.domain == "input" else "error")
+                                signal="input" if c.domain == "input" else "error",
+                                estimate=getattr(c, "norm_is_estimate", False))
     return findings
 
 
-def _proof_pair(rho: float, sigma: float, peak: float, model: str, *, signal: str) -> list:
+def proven_norm(convergence) -> float:
+    """``||M||_2`` when it is proven (dense, a bound, or the law's theory); NaN for a Lanczos estimate alone."""
+    return float("nan") if getattr(convergence, "norm_is_estimate", False) else convergence.max_singular_value
+
+
+def _proof_pair(rho: float, sigma: float, peak: float, model: str, *, signal: str, estimate: bool = False) -> list:
     if not math.isfinite(rho):
         asymptotic = _finding("convergence", "warn", None, 1.0, model,
                               "The spectral radius was not computed: convergence is not proven.")
@@ -149,7 +156,11 @@ def _proof_pair(rho: float, sigma: float, peak: float, model: str, *, signal: st
         asymptotic = _finding("convergence", "fail", rho, 1.0, model,
                               f"The iteration does not converge: spectral radius {rho:.4g} >= 1. Lower the gain, "
                               "add a Q-filter or redesign the law; do not run it.")
-    if not math.isfinite(sigma):
+    if estimate and math.isfinite(sigma):
+        monotone = _finding("convergence", "warn", sigma, 1.0, model,
+                            f"||M||_2 was estimated by Lanczos as {sigma:.4g}, a value that approaches it from below "
+                            "with no proven bound beside it: a monotone decrease of the 2-norm is not proven.")
+    elif not math.isfinite(sigma):
         monotone = _finding("convergence", "warn", None, 1.0, model,
                             "||M||_2 was not computed: a monotone decrease of the 2-norm is not proven.")
     elif sigma < 1:
