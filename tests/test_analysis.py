@@ -182,7 +182,8 @@ def test_certify_switches_to_the_structured_path_for_long_trials(example_loop, m
     monkeypatch.setattr(lifted, "DENSE_LIMIT", 10)
     q_long = certify(q_law, problem)  # a Q-filter on a long window: certified since issue 13
     assert q_long.max_singular_value == pytest.approx(q_dense.max_singular_value, rel=1e-8)
-    # Zero-phase Q: M is neither triangular nor symmetric nor a Toeplitz section, so the Lanczos value (from below)
-    # proves nothing: rho is not computed and monotone decrease is not claimed.
-    assert not q_long.convergence.spectral_radius_is_bound and "not computed" in q_long.convergence.eigenvalue_method
-    assert np.isnan(q_long.spectral_radius) and not q_long.convergence.monotone
+    # Zero-phase Q: M is neither triangular nor symmetric nor a Toeplitz section; the bound sup|Q| sup|1 - L P| of
+    # Q = T T' and of the section I - A H stands in for rho (the Lanczos value, from below, proves nothing).
+    c = q_long.convergence
+    assert c.spectral_radius_is_bound and "not computed" in c.eigenvalue_method and "sup_w |Q|" in c.eigenvalue_method
+    assert c.norm_bound >= q_dense.max_singular_value and q_long.spectral_radius == c.norm_bound < 1 and c.monotone

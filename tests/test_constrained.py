@@ -488,3 +488,16 @@ def test_the_tolerance_test_refuses_residuals_and_wrong_signed_multipliers(probl
     assert not meets(1.0, 2.0 + 1e-6)    # dual residual
     assert not meets(0.5, 3.0)           # y > 0 while the upper bound is not active, dual residual 0
     assert not meets(float("nan"), 2.0)
+
+
+def test_a_screening_solve_that_misses_eps_continues_to_it(experiment, monkeypatch):
+    """_meets refusing every screening solution: ADMM goes on to eps from it, with the same feed-forward (1e-9) as
+    the accepted screening solves, and the iterations of both solves counted."""
+    import optilc.laws.constrained_qp as constrained_qp
+
+    law = ConstrainedNormOptimal(**WEIGHTS, u_ff_lower=LOWER, u_ff_upper=UPPER)
+    screened = experiment(law, trials=3)
+    monkeypatch.setattr(constrained_qp._QP, "_meets", lambda *args, **kwargs: False)
+    continued = experiment(law, trials=3)
+    np.testing.assert_allclose(continued.u_ff, screened.u_ff, rtol=0, atol=1e-9 * np.abs(screened.u_ff).max())
+    assert all(c["iterations"] > s["iterations"] for c, s in zip(continued.params[1:], screened.params[1:]))

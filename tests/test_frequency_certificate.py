@@ -97,7 +97,12 @@ def test_eigenvalues_and_the_frequency_bound_against_the_dense_ones(example_loop
         values = np.linalg.eigvalsh(0.5 * (M + M.T))
         np.testing.assert_allclose(result.eigenvalues.real, [values[0], values[-1]], rtol=1e-8, atol=1e-10)
         assert result.spectral_radius == pytest.approx(dense.spectral_radius, rel=1e-8)
+    elif np.isfinite(result.norm_bound):  # a zero-phase Q with causal factors: sup|Q| sup|1 - L P| bounds ||M||_2
+        assert result.norm_bound >= np.linalg.norm(M, 2) * (1 - 1e-9) and "not computed" in result.eigenvalue_method
+        assert result.spectral_radius_is_bound and result.spectral_radius == result.norm_bound < 1
+        assert result.monotone and not result.norm_is_estimate and result.spectral_radius >= dense.spectral_radius
     else:  # neither: not computed, and said so; the Lanczos value approaches ||M||_2 from below and proves no bound
+        assert name == "fir"  # look-ahead taps: no section, no bound
         assert not result.spectral_radius_is_bound and "not computed" in result.eigenvalue_method
         assert np.isnan(result.spectral_radius) and result.norm_is_estimate
         assert not result.asymptotic and not result.monotone
@@ -203,8 +208,8 @@ def test_a_plant_set_on_a_long_window_is_certified_per_plant_by_the_operator(exa
     assert long.convergence.method == "Lanczos (FFT products)" and long.plants == 3
     for (label, _, sigma), (_, _, exact) in zip(long.per_plant, dense.per_plant):
         assert sigma == pytest.approx(exact, rel=1e-8), label
-    # q_filter's zero-phase iteration has no proven bound on a long window: the Lanczos values are estimates.
-    assert long.robust is False and long.convergence.norm_is_estimate and np.isfinite(long.convergence.frequency_bound)
+    # q_filter's zero-phase iteration is bounded by sup|Q| sup|1 - L P| on every plant of the set (causal factors).
+    assert long.robust is True and not long.convergence.norm_is_estimate and np.isfinite(long.convergence.frequency_bound)
 
 
 # -- MIMO -----------------------------------------------------------------------------------------

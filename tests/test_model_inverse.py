@@ -398,3 +398,14 @@ def test_a_compare_entry_is_built_on_the_design_loop_and_its_errors_name_the_ent
     data["compare"] = [{"law": "model_inverse", "q": {"num": [1.0], "den": [1.0, -1.5]}}]
     with pytest.raises(SpecError, match=r"^compare\[0\]\.q\.den: expected a stable Q"):
         compared_laws(build(loads(yaml.safe_dump(data))))
+
+
+def test_an_inverse_with_unstable_filters_is_refused_when_built_directly():
+    """What a law artifact could hold: 1/B_s with a zero outside the circle, stable inversion of a zero inside."""
+    from optilc.laws.model_inverse import ModelInverse
+
+    with pytest.raises(SpecError, match=r"learning: the causal part of the inverse, 1/B_s, must be stable.*1\.5"):
+        ModelInverse(numerator=[1.0], denominator=[1.0, -1.5], uncancelled=[1.0], delay=1)
+    with pytest.raises(SpecError, match=r"learning: stable inversion runs 1/B_u backward.*0\.5"):
+        ModelInverse(numerator=[1.0], denominator=[1.0], uncancelled=[1.0, -0.5], delay=1, inversion="stable")
+    ModelInverse(numerator=[1.0], denominator=[1.0, -0.5], uncancelled=[1.0, 2.0], delay=1, inversion="stable")

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ["FrequencyView", "LawSymbol", "frequency_view", "iteration_symbol", "law_symbol", "plant_symbol",
-           "symbol_grid"]
+           "q_product_bound", "symbol_grid"]
 
 #: Frequencies of the plotted curves, uniform on [0, pi] rad/sample, both ends included (POINTS + 1).
 POINTS = 512
@@ -384,3 +384,35 @@ def _symbol(matrix: np.ndarray, frequencies: np.ndarray):
         w = frequencies[start:start + 256]
         out[start:start + 256] = np.exp(-1j * np.outer(w, lags)) @ M[middle]
     return out
+
+
+def q_product_bound(law, problem, *, plant=None) -> float:
+    """``sup_w |Q(e^jw)| * sup_w |1 - L(e^jw) P(e^jw)|``: an upper bound of ``||Q (I - A H)||_2`` on every window.
+
+    For a SISO ``q_filter`` law, or a causal ``fir`` law with a Q-filter, on a plant whose window H is lower
+    triangular: ``I - A H`` is then the Toeplitz section of ``1 - L P`` (products of lower-triangular
+    Toeplitz sections are sections of the product) and ``Q = T T'`` has ``||Q||_2 = ||T||_2^2 <= sup |T|^2``;
+    both suprema are sampled on the certificate's FFT grid. NaN for every other law or plant.
+    """
+    name = getattr(law, "name", "")
+    if name not in ("q_filter", "fir") or getattr(law, "q", None) is None or (problem.ny, problem.nu) != (1, 1):
+        return float("nan")
+    if name == "fir" and law.taps_before != 0:
+        return float("nan")
+    delay = problem.relative_degree if law.delay is None else law.delay
+    lifted = problem.lifted(delay) if plant is None else plant
+    if lifted.delay > lifted.relative_degree:
+        return float("nan")
+    length = symbol_grid(lifted.samples)
+    frequencies = 2 * np.pi * np.arange(length // 2 + 1) / length
+    P = plant_symbol(lifted, length)[:, 0, 0]
+    if name == "q_filter":
+        gp, gd = float(np.squeeze(law.gp)), float(np.squeeze(law.gd))
+        learning = gp + gd - gd * np.exp(-1j * frequencies)
+    else:
+        learning = law.frequency_response(frequencies)
+    from scipy.signal import freqz
+
+    b, a = law.q.coefficients
+    q = np.abs(freqz(b, a, worN=frequencies)[1]) ** 2
+    return float(np.max(q) * np.max(np.abs(1.0 - learning * P)))

@@ -78,6 +78,9 @@ class Convergence:
         True when ``max_singular_value`` is the Lanczos value, which approaches ``||M||_2`` from below,
         and nothing proves ``||M||_2 < 1`` (no frequency bound below 1 of a Toeplitz section, no theory
         of the law): then monotone decrease is not proven, whatever the value.
+    norm_bound : float
+        A proven upper bound of ``||M||_2`` on a long window (the frequency bound of a Toeplitz
+        section, or ``sup |Q| sup |1 - L P|`` for a zero-phase Q with causal factors); NaN: none.
     """
 
     iteration_matrix: np.ndarray | None
@@ -95,6 +98,7 @@ class Convergence:
     seconds: float | None = None
     spectral_radius_is_bound: bool = False
     norm_is_estimate: bool = False
+    norm_bound: float = float("nan")
 
     @property
     def asymptotic(self) -> bool:

@@ -548,13 +548,21 @@ def operator_convergence(law, problem, *, plant=None, frequency_bound: float = f
         True: it proves asymptotic convergence), NaN (not computed) otherwise; ARPACK's Arnoldi does
         not converge on these non-normal operators (measured at n = 2000).
     """
+    from optilc.analysis.frequency_view import q_product_bound
     from optilc.analysis.lifted_iteration import Convergence, nonsingular_window
 
     started = time.perf_counter()
     operator = iteration_operator(law, problem, plant=plant)
     norm = operator_norm(operator, tol=tol, steps=steps)
     window = operator.size // operator.channels
-    bounded = operator.toeplitz_section and bool(np.isfinite(frequency_bound))
+    product = q_product_bound(law, problem, plant=plant)
+    if operator.toeplitz_section and np.isfinite(frequency_bound):
+        upper, upper_how = float(frequency_bound), "the frequency bound of a Toeplitz section"
+    elif np.isfinite(product):
+        upper, upper_how = product, "sup_w |Q| x sup_w |1 - L P|, the bounds of Q = T T' and of I - A H"
+    else:
+        upper, upper_how = float("nan"), ""
+    bounded = bool(np.isfinite(upper))
     theory = operator.symmetric and nonsingular_window(law, problem)
     if operator.diagonal_block is not None:
         eigenvalues = np.tile(np.linalg.eigvals(operator.diagonal_block), window)
@@ -569,10 +577,10 @@ def operator_convergence(law, problem, *, plant=None, frequency_bound: float = f
                f"the extreme eigenvalues by Lanczos, from below ({operator.structure}); an estimate, not a bound")
     else:  # Arnoldi is unreliable on these non-normal operators: only a proven bound stands in for rho
         eigenvalues = np.zeros(0, dtype=complex)
-        if bounded and frequency_bound < 1:
-            rho = float(frequency_bound)
+        if bounded and upper < 1:
+            rho = upper
             how = (f"not computed ({operator.structure}); the spectral radius reported is the bound "
-                   "rho <= ||M||_2 <= max_w sigma_max(M(e^jw)) < 1 (M is the Toeplitz section of its symbol)")
+                   f"rho <= ||M||_2 <= {upper:.4g} < 1 ({upper_how})")
         else:  # the Lanczos value approaches ||M||_2 from below: it bounds nothing
             rho = float("nan")
             how = (f"not computed ({operator.structure}); the Lanczos value {norm.value:.4g} approaches ||M||_2 "
@@ -580,7 +588,7 @@ def operator_convergence(law, problem, *, plant=None, frequency_bound: float = f
     sigma = norm.value
     # The Lanczos value approaches ||M||_2 from below: ||M||_2 < 1 is proven only by the frequency bound of a
     # Toeplitz section, or by the law's theory; otherwise the value is an estimate that proves nothing.
-    estimate = not ((bounded and frequency_bound < 1) or theory)
+    estimate = not ((bounded and upper < 1) or theory)
     monotone = (sigma < 1) and not estimate
     return Convergence(iteration_matrix=None, eigenvalues=eigenvalues, spectral_radius=rho, max_singular_value=sigma,
                        transient_peak=1.0 if monotone else float("nan"), domain=operator.domain,
@@ -588,5 +596,4 @@ def operator_convergence(law, problem, *, plant=None, frequency_bound: float = f
                        frequency_bound=float(frequency_bound), frequency_bounds_norm=operator.toeplitz_section,
                        norm_tolerance=norm.tolerance, products=norm.products, eigenvalue_method=how,
                        spectral_radius_is_bound=eigenvalues.size == 0 and bool(np.isfinite(rho)),
-                       norm_is_estimate=estimate, seconds=time.perf_counter() - started)
-
+                       norm_is_estimate=estimate, norm_bound=upper, seconds=time.perf_counter() - started)

@@ -255,6 +255,16 @@ class ModelInverse(LearningLaw):
         if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
             raise SpecError(f"expected a non-negative integer, got {delay!r}", path="learning.delay")
         object.__setattr__(self, "delay", int(delay))
+        # The filters run from rest over the window: 1/B_s forward needs its roots inside the unit circle, 1/B_u
+        # backward (stable inversion) its roots outside (a law read from an untrusted artifact is checked too).
+        cancelled = np.roots(self.denominator) if self.denominator.size > 1 else np.zeros(0)
+        if cancelled.size and np.max(np.abs(cancelled)) >= 1.0:
+            raise SpecError(f"the causal part of the inverse, 1/B_s, must be stable: expected every zero of B_s inside "
+                            f"the unit circle, got |z| = {np.max(np.abs(cancelled)):.6g}", path="learning")
+        if self.inversion == "stable" and self.uncancelled.size > 1 \
+                and np.min(np.abs(np.roots(self.uncancelled))) <= 1.0:
+            raise SpecError(f"stable inversion runs 1/B_u backward in time: expected every zero of B_u outside the unit "
+                            f"circle, got |z| = {np.min(np.abs(np.roots(self.uncancelled))):.6g}", path="learning")
         if self.inversion == "zpetc" and self.uncancelled.size > 1 and abs(self.dc_factor) < 1e-12:
             raise SpecError("ZPETC normalises the DC gain by B_u(1), which is zero here (a zero at z = 1)",
                             path="learning.inversion")

@@ -46,6 +46,7 @@ import re
 import shutil
 import stat
 import subprocess
+import sysconfig
 import tempfile
 import warnings
 from dataclasses import dataclass
@@ -104,6 +105,11 @@ class Compilation:
         if self.native:
             return f"native code (CasADi C code generation, {self.compiler}, cached on disk)"
         return f"CasADi virtual machine ({self.reason})"
+
+    @property
+    def summary_text(self) -> str:
+        """What ran, for summary.json: :attr:`text` without the fallback's reason (it may name local paths)."""
+        return self.text if self.native else "CasADi virtual machine"
 
 
 def virtual_machine(reason: str) -> Compilation:
@@ -229,7 +235,8 @@ def _native(function, directory: Path):
     if unsupported:  # CasADi writes the source anyway (an integrator plugin, ...) with an #error in it
         raise _Fallback(f"CasADi cannot generate C code for {name}: {unsupported.group(1)}")
     described = " ".join([Path(compiler).name, FLAGS[0]])
-    key = hashlib.sha256("\n".join([ca.__version__, os.path.realpath(executable), _compiler_version(executable),
+    key = hashlib.sha256("\n".join([ca.__version__, sysconfig.get_platform(), os.path.realpath(executable),
+                                    _compiler_version(executable),
                                     " ".join(FLAGS), name, source]).encode()).hexdigest()
     if key in _loaded:
         loaded, path = _loaded[key]

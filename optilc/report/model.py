@@ -345,6 +345,7 @@ def _certificate_summary(certificate) -> dict:
         "eigenvalue_method": getattr(c, "eigenvalue_method", None),
         "spectral_radius_is_bound": getattr(c, "spectral_radius_is_bound", False),
         "norm_is_estimate": getattr(c, "norm_is_estimate", False),
+        "norm_bound": getattr(c, "norm_bound", None),
         "robust": certificate.robust,
         "plants": certificate.plants,
         "delay": certificate.delay,

@@ -68,7 +68,7 @@ def robot_summary(design, history, schemes, study) -> dict:
                         "step": check.step, "sample_time": plant.dt,
                         "step_halving_max_change": check.max_change, "tolerance": check.tolerance,
                         "passed": check.passed, "trial_seconds": study.trial_seconds,
-                        "compiled": _compiled_text(study)},
+                        "compiled": _compiled_text(study, summary=True)},
     }
 
 
@@ -185,12 +185,15 @@ def _arm_section(design, laws) -> dict:
                                                   "dwell after arriving (s)"], "rows": motion}])
 
 
-def _compiled_text(study) -> str:
-    """What ran the primary law's trials; the same text on every run on one machine (no path, no time)."""
+def _compiled_text(study, *, summary: bool = False) -> str:
+    """What ran the primary law's trials; the same text on every run on one machine (no path, no time).
+
+    For summary.json (``summary=True``) a fallback's reason is left out: it may name a local folder.
+    """
     compilation = getattr(study, "compilation", None)
     if compilation is None:
         return "CasADi mapaccum (how it ran was not recorded)"
-    return compilation.text
+    return compilation.summary_text if summary else compilation.text
 
 
 def _integration_section(design, study) -> dict:

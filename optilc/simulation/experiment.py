@@ -98,18 +98,22 @@ class History:
         return np.linalg.norm(self.u_fb.reshape(len(self.trials), -1), axis=1)
 
 
-def _check_finite(record, trial: int, actual: bool, *, user_plant: bool = False) -> None:
-    """Refuse a trial whose output, error or inputs are not finite (an unstable loop, a diverging law)."""
+def _check_finite(record, trial: int | str, actual: bool, *, user_plant: bool = False) -> None:
+    """Refuse a trial whose output, error or inputs are not finite (an unstable loop, a diverging law).
+
+    ``trial`` is the trial's index, or the words naming another experiment ("probe 1 after trial 3").
+    """
+    trial = f"trial {trial}" if isinstance(trial, (int, np.integer)) else trial
     for name in ("y", "e", "u_fb"):
         values = np.asarray(getattr(record, name), dtype=float)
         if values.ndim and not np.all(np.isfinite(values)):
             sample = int(np.flatnonzero(~np.isfinite(values.reshape(values.shape[0], -1)).all(axis=1))[0])
             if user_plant:
-                raise NumericalFailure(f"trial {trial}: the plant callable returned {_NAMES[name]} that is not finite "
+                raise NumericalFailure(f"{trial}: the plant callable returned {_NAMES[name]} that is not finite "
                                        f"from sample {sample} on; the learning stops there")
             on = "the actual plant" if actual else "the design model"
             raise NumericalFailure(
-                f"trial {trial} on {on}: the simulated {_NAMES[name]} is not finite from sample {sample} on "
+                f"{trial} on {on}: the simulated {_NAMES[name]} is not finite from sample {sample} on "
                 "(float64 overflow): the loop is unstable or the learning diverges; the design is not reported")
 
 
@@ -195,7 +199,7 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
     rng = np.random.default_rng(disturbances.seed)
     records, params, probes = [], [], []
 
-    def experiment(u, k):
+    def experiment(u, k, what=None):
         noise, output, inputs = disturbances.trial_signals(rng, samples, loop.ny, loop.nu)
         if user_plant:
             if loop.actuator is not None and loop.structure == "feedforward":
@@ -206,7 +210,7 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
                 u, reference, output_disturbance=output, input_disturbance=inputs, noise=noise,
                 reference_rate=reference_rate, reference_acceleration=reference_acceleration, in_trial=in_trial,
                 in_trial_state=None if in_trial is None else law.in_trial_state(workspace))
-        _check_finite(record, k, actual is not None, user_plant=user_plant)
+        _check_finite(record, k if what is None else what, actual is not None, user_plant=user_plant)
         return record
 
     for k in range(trials + 1):
@@ -220,7 +224,7 @@ def run(loop: TwoDofLoop, law, *, reference: np.ndarray, trials: int,
             extra = {}
             if getattr(law, "probes", 0):
                 def measure(u_probe, k=k, probed=probed):
-                    probed.append(experiment(u_probe, k))
+                    probed.append(experiment(u_probe, k, f"probe experiment {len(probed) + 1} after trial {k}"))
                     return probed[-1]
                 extra["measure"] = measure
             with np.errstate(over="ignore", invalid="ignore"):  # a diverging update is refused just below

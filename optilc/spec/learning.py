@@ -172,7 +172,7 @@ class ModelInverseQSpec(SpecModel):
         butterworth = self.cutoff is not None or self.order is not None
         transfer = self.num is not None or self.den is not None
         if butterworth == transfer:
-            raise PydanticCustomError("q", "expected either {{cutoff, order}} (a Butterworth low-pass) or {{num, den}} "
+            raise PydanticCustomError("q", "expected either cutoff and order (a Butterworth low-pass) or num and den "
                                       "(a transfer function in powers of z^-1), not both and not neither")
         if butterworth and self.cutoff is None:
             raise PydanticCustomError("q", "expected a cutoff (fraction of the Nyquist frequency) with order")
