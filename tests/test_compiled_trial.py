@@ -303,3 +303,24 @@ def test_a_cache_others_could_write_is_never_loaded(fresh, monkeypatch):
     _, how = native_function(_trial(), work=None)
     assert how.native and how.origin == "compiled"  # the link was not loaded
     assert not library.is_symlink()
+
+
+def test_a_cached_library_that_does_not_load_is_compiled_again(fresh, monkeypatch):
+    """A cached library whose bytes match its record but that does not load (another machine's build, say; the
+    dynamic loader is made to refuse it here, as one process cannot load a path twice) is compiled again once, and
+    the new one is loaded."""
+    native_function(_trial(), work=None)
+    monkeypatch.setattr(compiled, "_loaded", {})
+    real_external, refused = ca.external, []
+
+    def external(name, path):
+        if not refused:
+            refused.append(path)
+            raise RuntimeError("cannot load shared library: wrong ELF class")
+        return real_external(name, path)
+
+    monkeypatch.setattr(ca, "external", external)
+    function, how = native_function(_trial(), work=None)
+    assert refused and how.native and how.origin == "compiled"
+    for a, b in zip(_values(function), _values(_trial()), strict=True):
+        assert np.array_equal(a, b)

@@ -7,8 +7,8 @@ virtual machine at roughly 6 ns per instruction of the sample; compiled to nativ
 the order CasADi writes it). :func:`native_function` does this:
 
 1. generate the function's C source (``casadi.CodeGenerator``, a few ms);
-2. key it by SHA-256 of the source, the CasADi version, the compiler's path and ``--version``
-   line and the flags (:data:`FLAGS`), so a second design or a second process reuses the
+2. key it by SHA-256 of the source, the CasADi version, the platform, the compiler's path and
+   ``--version`` line and the flags (:data:`FLAGS`), so a second design or a second process reuses the
    library instead of paying the compile (0.4-1.5 s per trial function here);
 3. look in the cache directory (``$OPTILC_CACHE_DIR``, else ``$XDG_CACHE_HOME/optilc``, else
    ``~/.cache/optilc``) for ``<key>.json``, which names the library ``<key>-<sha256 of the
@@ -260,7 +260,13 @@ def _native(function, directory: Path):
     try:
         loaded = ca.external(name, str(path))
     except RuntimeError as error:
-        raise _Fallback(f"the compiled library {path.name} does not load: {_first_line(error)}") from None
+        if origin != "cache":
+            raise _Fallback(f"the compiled library {path.name} does not load: {_first_line(error)}") from None
+        try:  # a cached library that does not load (another machine's, a damaged one): compiled again, once
+            origin, path = "compiled", _compile(source, name, executable, directory, key)
+            loaded = ca.external(name, str(path))
+        except (OSError, RuntimeError) as again:
+            raise _Fallback(f"the compiled library {path.name} does not load: {_first_line(again)}") from None
     _loaded[key] = (loaded, str(path))
     return loaded, Compilation(native=True, origin=origin, compiler=described,
                                seconds=time.perf_counter() - started, path=str(path))
