@@ -411,8 +411,4 @@ def q_product_bound(law, problem, *, plant=None) -> float:
         learning = gp + gd - gd * np.exp(-1j * frequencies)
     else:
         learning = law.frequency_response(frequencies)
-    from scipy.signal import freqz
-
-    b, a = law.q.coefficients
-    q = np.abs(freqz(b, a, worN=frequencies)[1]) ** 2
-    return float(np.max(q) * np.max(np.abs(1.0 - learning * P)))
+    return float(np.max(_zero_phase(law.q, frequencies)) * np.max(np.abs(1.0 - learning * P)))

@@ -28,7 +28,7 @@ From the operator:
   ``spectral_radius_is_bound``), else NaN.
 
 Memory is O(n) (three Lanczos vectors, the Markov blocks, the filters' states) and time O(n log n) per product
-(the norm-optimal solve: O(n n_x^3) by an associative scan of its two recursions).
+(the norm-optimal solve: O(n n_x^2), the two recursions of optilc.laws.norm_optimal_riccati.riccati_passes).
 """
 
 from __future__ import annotations
@@ -337,7 +337,7 @@ def _input_iteration(H: BlockToeplitz, learn, learn_adjoint, q_apply, n: int, nu
 
 def _norm_optimal_iteration(law, problem, design, H: BlockToeplitz, same: bool) -> IterationOperator:
     """Norm-optimal ILC's iteration with ``(qe H_d'H_d + (s + r) I)^{-1}`` applied by the Riccati solve."""
-    from optilc.laws.norm_optimal_riccati import riccati_gains
+    from optilc.laws.norm_optimal_riccati import riccati_gains, riccati_passes
 
     weights = law.unconstrained if law.name == "constrained" else law
     qe, s, r = float(weights.qe), float(weights.s), float(weights.r)
@@ -348,10 +348,10 @@ def _norm_optimal_iteration(law, problem, design, H: BlockToeplitz, same: bool) 
     gains = riccati_gains(problem.loop.feedforward_system(), samples=N, delay=d, qe=qe, s=s, r=r)
     Hd = lifted_operator(design)
 
-    def solve(y):  # (qe H'H + (s + r) I)^{-1} y: the Riccati step with e = 0, r = 1, u = -y
-        return _riccati_solve(gains, np.asarray(y, dtype=float).reshape(n, nu), backward)
+    no_state_forcing = np.zeros((N, gains.A.shape[0]))
 
-    backward = gains.F[::-1].copy()
+    def solve(y):  # (qe H'H + (s + r) I)^{-1} y: the Riccati passes with the input forcing y alone
+        return riccati_passes(gains, no_state_forcing, np.asarray(y, dtype=float).reshape(n, nu))
 
     if r == 0.0:  # the dense certificate's error iteration I - H A, A = (qe H'H + s I)^{-1} qe H'
         def matvec(v):
@@ -379,41 +379,6 @@ def _norm_optimal_iteration(law, problem, design, H: BlockToeplitz, same: bool) 
                  "a covered plant: M is neither symmetric nor triangular")
     return IterationOperator(matvec, rmatvec, n * channels, channels, domain, same, None, structure, False,
                              solves=True)
-
-
-def _scan(matrices: np.ndarray, forcing: np.ndarray) -> np.ndarray:
-    """``z_{j+1} = M_j z_j + f_j`` from ``z_0 = 0``, returning ``z_1 .. z_J``, by an associative scan in numpy.
-
-    The affine maps ``z -> M_j z + f_j`` compose associatively; log2(J) rounds of batched products
-    (Hillis-Steele) give every prefix: O(J n^3 log J) time, O(J n^2) memory, no Python loop over samples.
-    Equal to :func:`optilc.models.recursions.linear_recursion` (tests).
-    """
-    A = np.array(matrices, dtype=float, copy=True)
-    b = np.array(forcing, dtype=float, copy=True)[..., None]
-    shift = 1
-    while shift < A.shape[0]:
-        # element j <- element j composed after element j - shift
-        b[shift:] = A[shift:] @ b[:-shift] + b[shift:]
-        A[shift:] = A[shift:] @ A[:-shift]
-        shift *= 2
-    return b[..., 0]
-
-
-def _riccati_solve(gains, y: np.ndarray, backward: np.ndarray) -> np.ndarray:
-    """``(qe H'H + (s + r) I)^{-1} y`` (n, nu): the structured norm-optimal step with ``e = 0`` and ``-r u = y``.
-
-    The passes of :func:`optilc.laws.norm_optimal_riccati.riccati_step` (costate backward, state forward)
-    with the recursions run by :func:`_scan`; ``backward`` is ``gains.F`` reversed in time.
-    """
-    N, n = gains.samples, gains.window
-    nx = gains.A.shape[0]
-    forcing = np.zeros((N, nx))
-    forcing[:n] -= np.einsum("tij,tj->ti", gains.E, y)
-    p = _scan(backward, forcing[::-1])[::-1]                 # p_0 .. p_{N-1}
-    p_next = np.vstack([p[1:], np.zeros((1, nx))])[:n]       # p_{t+1}
-    k = np.einsum("tij,tj->ti", gains.G_inv, y) + np.einsum("tij,tj->ti", gains.Z, p_next)
-    x = np.vstack([np.zeros((1, nx)), _scan(gains.Acl, k @ gains.B.T)[:-1]])
-    return -np.einsum("tij,tj->ti", gains.K, x) + k
 
 
 def operator_norm(operator: IterationOperator, *, tol: float = TOLERANCE, steps: int | None = None,

@@ -35,7 +35,7 @@ import numpy as np
 
 from optilc.models.recursions import linear_recursion
 
-__all__ = ["RiccatiGains", "riccati_gains", "riccati_step"]
+__all__ = ["RiccatiGains", "riccati_gains", "riccati_passes", "riccati_step"]
 
 
 @dataclass(frozen=True)
@@ -149,10 +149,10 @@ def riccati_step(gains: RiccatiGains, e: np.ndarray, u: np.ndarray) -> np.ndarra
     Two linear recursions over the trial (the costate ``p`` backward, the state forward), each one
     CasADi ``mapaccum``; the rest is vectorised numpy.
     """
-    A, B, C, D = gains.A, gains.B, gains.C, gains.D
+    C, D = gains.C, gains.D
     N, n, d = gains.samples, gains.window, gains.delay
     qe, r = gains.qe, gains.r
-    nx = A.shape[0]
+    nx = gains.A.shape[0]
     e = np.asarray(e, dtype=float).reshape(N, -1)
     u = np.asarray(u, dtype=float).reshape(N, -1)
     q = np.zeros((N, nx))
@@ -160,11 +160,22 @@ def riccati_step(gains: RiccatiGains, e: np.ndarray, u: np.ndarray) -> np.ndarra
     rho = -r * u[:n]
     counted = np.arange(n) >= d
     rho[counted] += qe * e[:n][counted] @ D
-    forcing = q.copy()
+    return riccati_passes(gains, q, rho)
+
+
+def riccati_passes(gains: RiccatiGains, q: np.ndarray, rho: np.ndarray) -> np.ndarray:
+    """The window's optimal ``v`` (n, nu) for the state forcing ``q`` (N, nx) and input forcing ``rho`` (n, nu).
+
+    The costate ``p`` backward from ``p_N = 0``, then the state forward from rest, each one
+    :func:`~optilc.models.recursions.linear_recursion`. With ``q = 0`` it applies
+    ``(qe H'H + (s + r) I)^{-1}`` to ``rho`` (the long-trial certificate's products).
+    """
+    n, nx = gains.window, gains.A.shape[0]
+    forcing = np.array(q, dtype=float, copy=True)
     forcing[:n] -= np.einsum("tij,tj->ti", gains.E, rho)
     # p_t = F_t p_{t+1} + forcing_t backward from p_N = 0: in reversed time a forward recursion.
     p = linear_recursion(gains.F[::-1], forcing[::-1])[::-1]   # p_0 .. p_{N-1}
     p_next = np.vstack([p[1:], np.zeros((1, nx))])[:n]        # p_{t+1}
     k = np.einsum("tij,tj->ti", gains.G_inv, rho) + np.einsum("tij,tj->ti", gains.Z, p_next)
-    x = np.vstack([np.zeros((1, nx)), linear_recursion(gains.Acl, k @ B.T)[:-1]])  # x_0 .. x_{n-1}
+    x = np.vstack([np.zeros((1, nx)), linear_recursion(gains.Acl, k @ gains.B.T)[:-1]])  # x_0 .. x_{n-1}
     return -np.einsum("tij,tj->ti", gains.K, x) + k
